@@ -9,3 +9,7 @@ model = dict(
     pts_bbox_head=dict(
         query_init=dict(num_uniform=900, num_radar=0, num_proposal=0, proposal_head=None),
         decoder=dict(layer_cfg=dict(radar_attn=None, fusion=None))))
+
+_table_row = dict(method='SparseBEV-tiny', modality='Img', backbone='R-50')
+val_evaluator = dict(table_row=_table_row)
+test_evaluator = dict(table_row=_table_row)

@@ -71,7 +71,13 @@ test_pipeline = [
 train_dataloader = dict(batch_size=2, num_workers=1,   # leave the 2 cores to the model
                         dataset=dict(pipeline=train_pipeline))
 
-# No validation / test loop yet: inherited from the tiny config (TODO(evaluation)).
+val_dataloader = dict(num_workers=1, persistent_workers=False,
+                      dataset=dict(pipeline=test_pipeline))
+test_dataloader = dict(num_workers=1, persistent_workers=False,
+                       dataset=dict(pipeline=test_pipeline))
+_table_row = dict(method='SRCF-UAV-cpu', modality='Img+Rad', backbone='R-18')
+val_evaluator = dict(table_row=_table_row)
+test_evaluator = dict(table_row=_table_row)
 
 # Random-init backbone (no ImageNet weights offline): it trains at the full lr here
 # (the paper's x 0.1 backbone multiplier assumes a pretrained backbone).

@@ -40,5 +40,8 @@ test_pipeline = [
     dict(type='Pack3DDetInputs', keys=['img', 'points'], meta_keys={{_base_.meta_keys}}),
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
-# TODO(evaluation): val_dataloader / test_dataloader = dict(dataset=dict(
-#     pipeline=test_pipeline)) once the metric exists (no evaluation yet, see the tiny config)
+val_dataloader = dict(dataset=dict(pipeline=test_pipeline))
+test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
+_table_row = dict(method='SRCF-UAV-small', modality='Img+Rad', backbone='R-101')
+val_evaluator = dict(table_row=_table_row)
+test_evaluator = dict(table_row=_table_row)

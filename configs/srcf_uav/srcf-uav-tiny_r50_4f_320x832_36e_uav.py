@@ -19,12 +19,6 @@ model = dict(
 
 train_dataloader = dict(batch_size=8)     # x 2 GPUs = 16
 
-# The metric (UAVMetric) comes with the evaluation issue; until then these configs train
-# without validation or testing (mmengine wants loader, loop and evaluator all None).
-# TODO(evaluation): drop this block; the dataset config's val/test loaders then apply.
-val_dataloader = None
-val_cfg = None
-val_evaluator = None
-test_dataloader = None
-test_cfg = None
-test_evaluator = None
+_table_row = dict(method='SRCF-UAV-tiny', modality='Img+Rad', backbone='R-50')
+val_evaluator = dict(table_row=_table_row)
+test_evaluator = dict(table_row=_table_row)

@@ -143,3 +143,7 @@ def test_loops_are_consistent_for_the_runner(path):
         parts = [cfg.get(f'{split}_dataloader'), cfg.get(f'{split}_cfg'),
                  cfg.get(f'{split}_evaluator')]
         assert all(p is None for p in parts) or all(p is not None for p in parts), split
+        # every config evaluates with UAVMetric on its own test pipeline (image size)
+        assert cfg[f'{split}_evaluator']['type'] == 'UAVMetric', split
+        assert cfg[f'{split}_dataloader']['dataset']['pipeline'] == cfg.test_pipeline, split
+        assert cfg[f'{split}_evaluator']['table_row']['method'], split

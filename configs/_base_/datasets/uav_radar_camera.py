@@ -39,7 +39,7 @@ meta_keys = ('cam2img', 'ori_cam2img', 'lidar2cam', 'lidar2img', 'ori_lidar2img'
              'scene', 'lighting', 'drone_model', 'camera_pitch_deg', 'token', 'sample_idx',
              'img_path', 'filename', 'img_shape', 'ori_shape', 'pad_shape', 'num_views',
              'num_frames', 'num_cams', 'img_aug_matrix', 'flip', 'scale_factor',
-             'box_type_3d', 'box_mode_3d')
+             'box_type_3d', 'box_mode_3d', 'ann_file')
 
 # undistort='deferred': the loader keeps the distorted frames and UAVImageAug3D undistorts
 # them in the same remap as its resize/crop/flip (one remap at 320x832 instead of one at
@@ -91,8 +91,16 @@ test_dataloader = dict(
     sampler=dict(type='DefaultSampler', shuffle=False),
     dataset=dict(**_dataset, ann_file='uav_infos_test.pkl', pipeline=test_pipeline,
                  test_mode=True))
-# TODO(evaluation): val_evaluator / test_evaluator = dict(type='UAVMetric', ...) once the
-# metric exists.
+# The paper's scores (nuScenes matching in BEV at 0.5/1/2/4 m, TP errors at 2 m, plus AHE)
+# with Table V's breakdowns; the JSON lands beside the log (work_dir/<timestamp>/).
+# dist_mode='3d' matches on the 3D centre distance instead (height counts in ATE too).
+val_evaluator = dict(
+    type='UAVMetric', dist_thresholds=(0.5, 1.0, 2.0, 4.0), tp_dist_threshold=2.0,
+    min_recall=0.1, min_precision=0.1, dist_mode='bev', max_range=None, range_dims=3,
+    max_boxes_per_sample=500, breakdown=('drone_model', 'lighting', 'scene', 'range'),
+    range_bands=(0.0, 10.0, 20.0, 30.0, 40.0),
+    table_row=dict(method='SRCF-UAV', modality='Img+Rad', backbone=''))
+test_evaluator = val_evaluator
 
 vis_backends = [dict(type='LocalVisBackend')]
 visualizer = dict(type='UAVLocalVisualizer', vis_backends=vis_backends, name='visualizer',

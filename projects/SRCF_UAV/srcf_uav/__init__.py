@@ -8,6 +8,7 @@ from ._compat import allow_mmengine_checkpoints
 allow_mmengine_checkpoints()
 
 from .datasets import *  # noqa: E402,F401,F403
+from .evaluation import *  # noqa: E402,F401,F403
 from .visualization import *  # noqa: E402,F401,F403
 
 __version__ = '0.1.0'
