@@ -1,13 +1,33 @@
-"""DJI flight logs as CSV exports: one in-memory form, the Airdata layout read and written.
+"""DJI flight logs as CSV exports: one in-memory form, three export layouts read and written.
 
-Facts of the layout (shared/reference/real-formats.md): units sit in each header
-(``height_above_takeoff(feet)``, ``xSpeed(mph)``; a metric export writes ``(meters)``,
-``(m/s)``); six header names start with a space; ``datetime(utc)`` has 1 s resolution so
-sub-second time comes from ``time(millisecond)``; xSpeed = north, ySpeed = east, zSpeed =
-down (NED); ``compass_heading`` is 0-360 deg clockwise from north; ``gpslevel`` is 0-5.
+Layouts (shared/reference/real-formats.md), detected from the header by
+:func:`detect_layout`:
 
-Absolute time. Rows carry ``ms`` since the log start and a whole-second UTC stamp; the log
-start ``E`` satisfies ``floor(E + ms_i / 1000) = datetime_i`` for every row, so
+* ``airdata`` -- the Airdata export, imperial or metric: units in parentheses
+  (``height_above_takeoff(feet)``, ``xSpeed(mph)``, ``(meters)``, ``(m/s)``); six header
+  names start with a space; ``datetime(utc)`` has 1 s resolution so sub-second time comes
+  from ``time(millisecond)``; ``compass_heading`` 0-360 deg; ``gpslevel`` 0-5.
+* ``dji-log-parser`` -- the open-source CLI's CSV: ``CUSTOM.dateTime`` (UTC, RFC 3339),
+  ``OSD.flyTime`` (s), ``OSD.latitude/longitude``, ``OSD.height`` (relative to home),
+  ``OSD.altitude`` (= height + ``HOME.altitude``), ``OSD.xSpeed/ySpeed/zSpeed`` (m/s),
+  ``OSD.pitch/roll/yaw`` (yaw -180..180), ``OSD.gpsNum``, ``OSD.gpsLevel``; no units in
+  the header (SI).
+* ``flightreader`` -- FlightReader / PhantomHelp: an optional first line ``sep=,`` (or
+  ``sep=;``), units in brackets (``OSD.height [m]``, ``OSD.xSpeed [MPH]``),
+  ``CUSTOM.updateTime [epoch]`` in milliseconds since the Unix epoch, optional RTK columns
+  ``RTK.aircraftLatitude``, ``RTK.aircraftLongitude``, ``RTK.aircraftHeight [m]`` that are
+  preferred row by row where valid (finite, inside the WGS84 range, not 0/0); a file
+  separated by ``;`` (or a tab) writes decimal commas.
+
+Common to all: header names are stripped before matching; a column without a unit is SI
+(m, m/s, deg); a unit the reader does not know raises :class:`RecordingError` naming the
+file and the column; velocities are NED (x = north, y = east, z = down); the log rate is
+inferred from the data (:attr:`FlightLog.rate_hz`); ``gps_level`` is kept for the
+converter's filter. Errors name the file, the column and the file line (``row N``).
+
+Absolute time from a whole-second stamp plus an elapsed-time column (Airdata's ms column,
+dji-log-parser's ``OSD.flyTime`` when ``CUSTOM.dateTime`` has no fraction): the log start
+``E`` satisfies ``floor(E + ms_i / 1000) = datetime_i`` for every row, so
 ``E >= max_i(datetime_i - ms_i / 1000)``. We take that lower bound: it is exact whenever a
 row falls on a whole UTC second (the simulator starts its logs so) and otherwise errs by
 less than one row period, which the recording's clock offset (meta.json) absorbs.
@@ -19,7 +39,7 @@ import re
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Dict, Optional
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -29,9 +49,20 @@ from .recording import RecordingError
 UNIT_FACTORS = {
     'feet': 0.3048, 'ft': 0.3048, 'meters': 1.0, 'metres': 1.0, 'm': 1.0,
     'mph': 0.44704, 'm/s': 1.0, 'kmh': 1 / 3.6, 'km/h': 1 / 3.6, 'kph': 1 / 3.6,
-    'degrees': 1.0, 'deg': 1.0, 'millisecond': 1e-3, 'ms': 1e-3, 's': 1.0, 'v': 1.0,
+    'ft/s': 0.3048, 'knots': 1852.0 / 3600.0, 'kn': 1852.0 / 3600.0,
+    'degrees': 1.0, 'deg': 1.0, 'millisecond': 1e-3, 'ms': 1e-3, 's': 1.0, 'sec': 1.0,
+    'seconds': 1.0, 'v': 1.0,
 }
+EPOCH_UNIT = 'epoch'          # FlightReader's ``CUSTOM.updateTime [epoch]``: ms since 1970
+MS_PER_S = 1000.0             # unit conversion, not a knob
 _HEADER_RE = re.compile(r'^\s*([^()\[\]]+?)\s*(?:[(\[]\s*([^)\]]*?)\s*[)\]])?\s*$')
+_SEP_LINE_RE = re.compile(r'^\s*"?sep=(.)"?\s*$')
+_RFC3339_RE = re.compile(r'^(\d{4})-(\d{2})-(\d{2})[Tt ](\d{2}):(\d{2}):(\d{2})(\.\d+)?'
+                         r'\s*(Z|z|[+-]\d{2}:?\d{2})?$')
+_SEPARATORS = (',', ';', '\t')
+LAYOUTS = ('airdata', 'dji-log-parser', 'flightreader')
+_LOG_ARRAYS = ('t', 'lat', 'lon', 'alt', 'vel_ned', 'heading_deg', 'pitch_deg', 'roll_deg',
+               'gps_level')
 
 
 @dataclass
@@ -41,7 +72,9 @@ class FlightLog:
     Arrays are (N,) unless noted: ``t`` UTC seconds (float64, drone clock); ``lat``, ``lon``
     degrees; ``alt`` metres above sea level; ``vel_ned`` (N, 3) m/s; ``heading_deg`` 0-360
     clockwise from north; ``pitch_deg``, ``roll_deg``; ``gps_level`` int 0-5.
-    ``issues`` counts rows the reader dropped or reordered, by reason.
+    ``issues`` counts rows the reader dropped or reordered, by reason; ``sources`` counts
+    the rows by position source (``rtk`` / ``osd``; only for layouts with RTK columns);
+    ``columns`` names the header each field was read from.
     """
     t: np.ndarray
     lat: np.ndarray
@@ -55,6 +88,8 @@ class FlightLog:
     layout: str = 'airdata'
     path: str = ''
     issues: Dict[str, int] = field(default_factory=dict)
+    sources: Dict[str, int] = field(default_factory=dict)
+    columns: Dict[str, str] = field(default_factory=dict)
 
     def __len__(self):
         return len(self.t)
@@ -67,14 +102,14 @@ class FlightLog:
         return float(1.0 / np.median(np.diff(self.t)))
 
     def select(self, mask: np.ndarray) -> 'FlightLog':
-        kw = {k: getattr(self, k)[mask] for k in
-              ('t', 'lat', 'lon', 'alt', 'vel_ned', 'heading_deg', 'pitch_deg', 'roll_deg',
-               'gps_level')}
-        return FlightLog(layout=self.layout, path=self.path, issues=dict(self.issues), **kw)
+        kw = {k: getattr(self, k)[mask] for k in _LOG_ARRAYS}
+        return FlightLog(layout=self.layout, path=self.path, issues=dict(self.issues),
+                         sources=dict(self.sources), columns=dict(self.columns), **kw)
 
 
 def parse_header(name: str):
-    """``' xSpeed(mph)'`` -> ``('xSpeed', 'mph')``; no unit -> ``(name, None)``."""
+    """``' xSpeed(mph)'`` -> ``('xSpeed', 'mph')``; ``'OSD.height [m]'`` ->
+    ``('OSD.height', 'm')``; no unit -> ``(name, None)``."""
     m = _HEADER_RE.match(name)
     if not m:
         return name.strip(), None
@@ -82,6 +117,7 @@ def parse_header(name: str):
 
 
 def unit_factor(unit: Optional[str], path, column: str) -> float:
+    """Factor from ``unit`` to SI; ``None`` (no unit in the header) is SI already."""
     if unit is None:
         return 1.0
     f = UNIT_FACTORS.get(unit.strip().lower())
@@ -89,6 +125,111 @@ def unit_factor(unit: Optional[str], path, column: str) -> float:
         raise RecordingError(path, column, f'cannot parse unit {unit!r}; known units: '
                                            f'{sorted(UNIT_FACTORS)}')
     return f
+
+
+# ----------------------------------------------------------------------------- tables
+@dataclass
+class _Table:
+    """A CSV file split into cells. ``lines`` (R,) holds the file line of each body row."""
+    path: Path
+    header: List[str]
+    rows: List[List[str]]
+    lines: List[int]
+    sep: str
+    decimal_comma: bool
+    cols: Dict[str, List[Tuple[int, Optional[str], str]]]
+
+    def col(self, name: str, unit: Optional[str] = None):
+        """``(index, unit, raw header)`` of column ``name`` (the one with ``unit`` when
+        given, compared case-insensitively), or None."""
+        for entry in self.cols.get(name, []):
+            if unit is None or (entry[1] or '').lower() == unit.lower():
+                return entry
+        return None
+
+    def require(self, names, layout: str):
+        missing = [n for n in names if self.col(n) is None]
+        if missing:
+            raise RecordingError(self.path, '<header>', f'not a {layout} export: missing '
+                                                        f'columns {missing}')
+
+    def strings(self, entry) -> List[str]:
+        return [r[entry[0]].strip() for r in self.rows]
+
+    def num(self, entry, si: bool = True) -> np.ndarray:
+        """(R,) float64 of a column, times its unit factor (``si``); empty cells NaN."""
+        j, unit, raw = entry
+        fac = unit_factor(unit, self.path, raw.strip()) if si else 1.0
+        out = np.empty(len(self.rows), np.float64)
+        for i, r in enumerate(self.rows):
+            v = r[j].strip()
+            if self.decimal_comma:
+                v = v.replace(',', '.')
+            try:
+                out[i] = float(v) if v else np.nan
+            except ValueError:
+                raise RecordingError(self.path, raw.strip(),
+                                     f'row {self.lines[i]}: not a number: {r[j]!r}') from None
+        return out * fac
+
+
+def _split_first_lines(path: Path, text: str):
+    """``(sep, header_line_index, lines)``: the separator from a ``sep=`` line or sniffed
+    from the header line (the most frequent of ``, ; tab``)."""
+    lines = text.splitlines()
+    if not lines:
+        raise RecordingError(path, '<header>', 'empty file')
+    first = lines[0].lstrip('\ufeff')
+    m = _SEP_LINE_RE.match(first)
+    if m:
+        if len(lines) < 2:
+            raise RecordingError(path, '<header>', 'only a sep= line, no header')
+        return m.group(1), 1, lines
+    counts = [first.count(s) for s in _SEPARATORS]
+    return _SEPARATORS[int(np.argmax(counts))], 0, lines
+
+
+def _header_names(path: Path, text: str):
+    sep, h, lines = _split_first_lines(path, text)
+    header = next(csv.reader([lines[h].lstrip('\ufeff')], delimiter=sep))
+    return sep, h, header
+
+
+def _read_table(path) -> _Table:
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(path, '<file>', 'flight log missing')
+    text = path.read_text(errors='replace')
+    sep, h, header = _header_names(path, text)
+    cols: Dict[str, List] = {}
+    for j, raw in enumerate(header):
+        name, unit = parse_header(raw)
+        cols.setdefault(name, []).append((j, unit, raw))
+    reader = csv.reader(io.StringIO('\n'.join(text.splitlines()[h + 1:])), delimiter=sep)
+    rows, line_no = [], []
+    for r in reader:
+        if r and any(x.strip() for x in r):
+            rows.append(r)
+            line_no.append(reader.line_num + h + 1)
+    if not rows:
+        raise RecordingError(path, '<rows>', 'no data rows')
+    width = len(header)
+    for r, ln in zip(rows, line_no):
+        if len(r) < width:
+            raise RecordingError(path, '<rows>', f'row {ln} has {len(r)} fields, header '
+                                                 f'has {width}')
+    return _Table(path, header, rows, line_no, sep, sep != ',', cols)
+
+
+def _start_plus_elapsed(secs: np.ndarray, elapsed: np.ndarray, path, column: str):
+    """(N,) UTC seconds from whole-second stamps ``secs`` and elapsed seconds: the lower
+    bound of the log start (module docstring) plus the elapsed time; NaN where the
+    elapsed cell is empty (such rows are dropped and counted by ``clean_log``)."""
+    if not np.isfinite(elapsed).any():
+        raise RecordingError(path, column, 'no row has a time: the column is empty')
+    # one empty cell must not poison the log start of every row
+    start = np.nanmax(secs - elapsed)
+    return start + elapsed
 
 
 # ----------------------------------------------------------------------------- Airdata
@@ -121,13 +262,21 @@ def airdata_columns(units: str = 'imperial'):
     return out
 
 
+def _length_speed_factors(units: str):
+    """SI -> written unit factors (length, speed) for ``imperial`` | ``metric``."""
+    if units not in ('imperial', 'metric'):
+        raise ValueError(f'units must be imperial or metric, got {units!r}')
+    if units == 'imperial':
+        return 1.0 / UNIT_FACTORS['feet'], 1.0 / UNIT_FACTORS['mph']
+    return 1.0, 1.0
+
+
 def write_airdata_csv(path, log: FlightLog, units: str = 'imperial',
                       takeoff_alt: Optional[float] = None, home_xyz=None):
     """Write ``log`` as an Airdata export. ``t`` must start on a whole UTC second for the
     reader to recover sub-second time exactly (see the module docstring)."""
     cols = airdata_columns(units)
-    f_len = 1.0 / UNIT_FACTORS['feet'] if units == 'imperial' else 1.0
-    f_spd = 1.0 / UNIT_FACTORS['mph'] if units == 'imperial' else 1.0
+    f_len, f_spd = _length_speed_factors(units)
     t0 = float(log.t[0])
     takeoff_alt = float(log.alt[0]) if takeoff_alt is None else float(takeoff_alt)
     speed = np.linalg.norm(log.vel_ned[:, :2], axis=1)
@@ -139,7 +288,7 @@ def write_airdata_csv(path, log: FlightLog, units: str = 'imperial',
     w = csv.writer(buf, lineterminator='\n')
     w.writerow(cols)
     for i in range(len(log)):
-        ms = int(round((log.t[i] - t0) * 1000.0))
+        ms = int(round((log.t[i] - t0) * MS_PER_S))
         stamp = datetime.fromtimestamp(math.floor(log.t[i] + 1e-9), tz=timezone.utc)
         h = log.alt[i] - takeoff_alt
         row = [ms, stamp.strftime('%Y-%m-%d %H:%M:%S'), f'{log.lat[i]:.10f}',
@@ -157,80 +306,275 @@ def write_airdata_csv(path, log: FlightLog, units: str = 'imperial',
     Path(path).write_text(buf.getvalue())
 
 
-def _airdata_time(ms: np.ndarray, stamps, path, ms_column: str) -> np.ndarray:
-    """(N,) UTC seconds from the ms column and the whole-second stamps; NaN where the ms
-    cell is empty (such rows are dropped and counted by ``clean_log``)."""
-    secs = np.empty(len(stamps), np.float64)
-    for i, s in enumerate(stamps):
-        s = s.strip()
+def _whole_seconds(tab: _Table, entry) -> np.ndarray:
+    """(R,) UTC seconds of Airdata's ``YYYY-MM-DD HH:MM:SS`` stamps."""
+    out = np.empty(len(tab.rows), np.float64)
+    for i, s in enumerate(tab.strings(entry)):
         try:
-            secs[i] = datetime.strptime(s, '%Y-%m-%d %H:%M:%S').replace(
+            out[i] = datetime.strptime(s, '%Y-%m-%d %H:%M:%S').replace(
                 tzinfo=timezone.utc).timestamp()
         except ValueError:
-            raise RecordingError(path, 'datetime(utc)',
-                                 f'row {i + 2}: cannot parse {s!r} (want YYYY-MM-DD HH:MM:SS)'
-                                 ) from None
-    if not np.isfinite(ms).any():
-        raise RecordingError(path, ms_column, 'no row has a time: the column is empty')
-    # one empty ms cell must not poison the log start of every row
-    start = np.nanmax(secs - ms * 1e-3)
-    return start + ms * 1e-3
+            raise RecordingError(tab.path, entry[2].strip(),
+                                 f'row {tab.lines[i]}: cannot parse {s!r} (want '
+                                 f'YYYY-MM-DD HH:MM:SS)') from None
+    return out
+
+
+def _columns_used(**entries) -> Dict[str, str]:
+    return {k: e[2].strip() for k, e in entries.items() if e is not None}
 
 
 def read_airdata_csv(path) -> FlightLog:
     """Parse an Airdata CSV export (imperial or metric). Rows with a duplicate time are
     dropped and unordered rows sorted, both counted in ``FlightLog.issues``."""
-    path = Path(path)
-    if not path.is_file():
-        raise RecordingError(path, '<file>', 'flight log missing')
-    text = path.read_text(errors='replace')
-    rows = list(csv.reader(io.StringIO(text)))
-    if not rows:
-        raise RecordingError(path, '<header>', 'empty file')
-    header = rows[0]
-    cols = {}
-    for j, raw in enumerate(header):
-        name, unit = parse_header(raw)
-        cols[name] = (j, unit, raw)
-    missing = [c for c in AIRDATA_REQUIRED if c not in cols]
-    if missing:
-        raise RecordingError(path, '<header>', f'not an Airdata export: missing columns '
-                                               f'{missing}')
-    body = [r for r in rows[1:] if r and any(x.strip() for x in r)]
-    if not body:
-        raise RecordingError(path, '<rows>', 'no data rows')
-    width = len(header)
-    for i, r in enumerate(body):
-        if len(r) < width:
-            raise RecordingError(path, '<rows>', f'row {i + 2} has {len(r)} fields, header '
-                                                 f'has {width}')
-
-    def num(name, si=True):
-        j, unit, raw = cols[name]
-        fac = unit_factor(unit, path, raw.strip()) if si else 1.0
-        out = np.empty(len(body), np.float64)
-        for i, r in enumerate(body):
-            v = r[j].strip()
-            try:
-                out[i] = float(v) if v else np.nan
-            except ValueError:
-                raise RecordingError(path, raw.strip(), f'row {i + 2}: not a number: {v!r}'
-                                     ) from None
-        return out * fac
-
-    ms = num('time') * 1e3  # ms column -> seconds by unit factor; back to ms
-    stamps = [r[cols['datetime'][0]] for r in body]
-    t = _airdata_time(ms, stamps, path, cols['time'][2].strip())
+    tab = _read_table(path)
+    tab.require(AIRDATA_REQUIRED, 'Airdata')
+    c = {n: tab.col(n) for n in AIRDATA_REQUIRED}
+    ms_entry = c['time']
+    elapsed = tab.num(ms_entry)          # the ms column -> seconds by its unit factor
+    t = _start_plus_elapsed(_whole_seconds(tab, c['datetime']), elapsed, tab.path,
+                            ms_entry[2].strip())
     log = FlightLog(
-        t=t, lat=num('latitude', si=False), lon=num('longitude', si=False),
-        alt=num('altitude_above_seaLevel'),
-        vel_ned=np.stack([num('xSpeed'), num('ySpeed'), num('zSpeed')], axis=1),
-        heading_deg=num('compass_heading') % 360.0, pitch_deg=num('pitch'),
-        roll_deg=num('roll'), gps_level=np.nan_to_num(num('gpslevel', si=False)).astype(int),
-        layout='airdata', path=str(path))
+        t=t, lat=tab.num(c['latitude'], si=False), lon=tab.num(c['longitude'], si=False),
+        alt=tab.num(c['altitude_above_seaLevel']),
+        vel_ned=np.stack([tab.num(c['xSpeed']), tab.num(c['ySpeed']),
+                          tab.num(c['zSpeed'])], axis=1),
+        heading_deg=tab.num(c['compass_heading']) % 360.0, pitch_deg=tab.num(c['pitch']),
+        roll_deg=tab.num(c['roll']),
+        gps_level=np.nan_to_num(tab.num(c['gpslevel'], si=False)).astype(int),
+        layout='airdata', path=str(tab.path),
+        columns=_columns_used(t=ms_entry, lat=c['latitude'], lon=c['longitude'],
+                              alt=c['altitude_above_seaLevel'], vel_n=c['xSpeed'],
+                              heading=c['compass_heading'], gps_level=c['gpslevel']))
     return clean_log(log)
 
 
+# ----------------------------------------------------------------------------- OSD layouts
+def _rfc3339(tab: _Table, entry) -> Tuple[np.ndarray, bool]:
+    """(R,) UTC seconds of RFC 3339 stamps (no zone = UTC) and whether any carries a
+    non-zero fraction of a second."""
+    out = np.empty(len(tab.rows), np.float64)
+    frac_any = False
+    for i, s in enumerate(tab.strings(entry)):
+        m = _RFC3339_RE.match(s)
+        if not m:
+            raise RecordingError(tab.path, entry[2].strip(),
+                                 f'row {tab.lines[i]}: cannot parse {s!r} (want RFC 3339, '
+                                 f'e.g. 2024-06-01T07:00:00.100Z)')
+        y, mo, d, hh, mm, ss = (int(v) for v in m.groups()[:6])
+        frac = float(m.group(7)) if m.group(7) else 0.0
+        zone = m.group(8)
+        shift = 0.0
+        if zone and zone not in ('Z', 'z'):
+            sign = 1.0 if zone[0] == '+' else -1.0
+            z = zone[1:].replace(':', '')
+            shift = sign * (int(z[:2]) * 3600 + int(z[2:]) * 60)
+        try:
+            base = datetime(y, mo, d, hh, mm, ss, tzinfo=timezone.utc).timestamp()
+        except ValueError as e:
+            raise RecordingError(tab.path, entry[2].strip(),
+                                 f'row {tab.lines[i]}: {s!r}: {e}') from None
+        out[i] = base + frac - shift
+        frac_any = frac_any or frac != 0.0
+    return out, frac_any
+
+
+def _osd_altitude(tab: _Table):
+    """(R,) altitude above sea level: ``OSD.altitude``, else ``OSD.height`` +
+    ``HOME.altitude``; and the columns used."""
+    alt = tab.col('OSD.altitude')
+    if alt is not None:
+        return tab.num(alt), {'alt': alt}
+    h, home = tab.col('OSD.height'), tab.col('HOME.altitude')
+    if h is None or home is None:
+        raise RecordingError(tab.path, '<header>', 'no altitude: need OSD.altitude or '
+                                                   'OSD.height + HOME.altitude')
+    return tab.num(h) + tab.num(home), {'alt': h, 'home_alt': home}
+
+
+_OSD_REQUIRED = ('OSD.latitude', 'OSD.longitude', 'OSD.xSpeed', 'OSD.ySpeed', 'OSD.zSpeed',
+                 'OSD.pitch', 'OSD.roll', 'OSD.yaw', 'OSD.gpsLevel')
+
+
+def _osd_log(tab: _Table, t: np.ndarray, layout: str, time_entry, lat=None, lon=None,
+             alt=None, extra_cols=None) -> FlightLog:
+    """The common OSD.* fields of dji-log-parser and FlightReader exports."""
+    c = {n: tab.col(n) for n in _OSD_REQUIRED}
+    yaw = tab.col('OSD.yaw', '360') or c['OSD.yaw']
+    cols = {}
+    if alt is None:
+        alt, alt_cols = _osd_altitude(tab)
+        cols.update(alt_cols)
+    if lat is None:
+        lat, lon = tab.num(c['OSD.latitude'], si=False), tab.num(c['OSD.longitude'], si=False)
+        cols.update(lat=c['OSD.latitude'], lon=c['OSD.longitude'])
+    yaw_unit = (yaw[1] or '').strip()
+    yaw_deg = tab.num((yaw[0], None, yaw[2]) if yaw_unit == '360' else yaw)
+    log = FlightLog(
+        t=t, lat=lat, lon=lon, alt=alt,
+        vel_ned=np.stack([tab.num(c['OSD.xSpeed']), tab.num(c['OSD.ySpeed']),
+                          tab.num(c['OSD.zSpeed'])], axis=1),
+        heading_deg=yaw_deg % 360.0, pitch_deg=tab.num(c['OSD.pitch']),
+        roll_deg=tab.num(c['OSD.roll']),
+        gps_level=np.nan_to_num(tab.num(c['OSD.gpsLevel'], si=False)).astype(int),
+        layout=layout, path=str(tab.path))
+    cols.update(t=time_entry, vel_n=c['OSD.xSpeed'], heading=yaw, gps_level=c['OSD.gpsLevel'])
+    cols.update(extra_cols or {})
+    log.columns = _columns_used(**cols)
+    return log
+
+
+def read_dji_log_parser_csv(path) -> FlightLog:
+    """Parse a dji-log-parser CSV. Time from ``CUSTOM.dateTime``; when no stamp has a
+    fraction of a second (1 s resolution), sub-second time comes from ``OSD.flyTime`` as
+    for Airdata's ms column (the module docstring)."""
+    tab = _read_table(path)
+    tab.require(('CUSTOM.dateTime',) + _OSD_REQUIRED, 'dji-log-parser')
+    dt = tab.col('CUSTOM.dateTime')
+    t, has_frac = _rfc3339(tab, dt)
+    time_entry = dt
+    if not has_frac:
+        fly = tab.col('OSD.flyTime')
+        if fly is not None:
+            t = _start_plus_elapsed(t, tab.num(fly), tab.path, fly[2].strip())
+            time_entry = fly
+        elif len(t) > 1 and np.any(np.diff(t) == 0):
+            raise RecordingError(tab.path, dt[2].strip(),
+                                 'stamps have 1 s resolution and several rows share a second, '
+                                 'but there is no OSD.flyTime column for sub-second time')
+    return clean_log(_osd_log(tab, t, 'dji-log-parser', time_entry))
+
+
+def _rtk_valid(lat, lon, alt) -> np.ndarray:
+    return (np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt) & (np.abs(lat) <= 90)
+            & (np.abs(lon) <= 180) & ~((lat == 0) & (lon == 0)))
+
+
+def read_flightreader_csv(path) -> FlightLog:
+    """Parse a FlightReader / PhantomHelp CSV (``sep=`` line optional, ``,``/``;``/tab
+    separated, decimal commas when not ``,``). Time from ``CUSTOM.updateTime [epoch]`` (ms).
+    Position from the RTK columns where they are present and valid, else OSD (counted in
+    ``FlightLog.sources``)."""
+    tab = _read_table(path)
+    tab.require(_OSD_REQUIRED, 'FlightReader')
+    epoch = tab.col('CUSTOM.updateTime', EPOCH_UNIT)
+    if epoch is None:
+        raise RecordingError(tab.path, 'CUSTOM.updateTime [epoch]',
+                             'missing: FlightReader time needs the epoch (ms) column')
+    ms = tab.num((epoch[0], None, epoch[2]))
+    if not np.isfinite(ms).any():
+        raise RecordingError(tab.path, epoch[2].strip(), 'no row has a time: the column '
+                                                         'is empty')
+    t = ms / MS_PER_S
+    lat = tab.num(tab.col('OSD.latitude'), si=False)
+    lon = tab.num(tab.col('OSD.longitude'), si=False)
+    alt, cols = _osd_altitude(tab)
+    cols.update(lat=tab.col('OSD.latitude'), lon=tab.col('OSD.longitude'))
+    sources = {}
+    r_lat, r_lon = tab.col('RTK.aircraftLatitude'), tab.col('RTK.aircraftLongitude')
+    r_alt = tab.col('RTK.aircraftHeight')
+    if r_lat is not None and r_lon is not None and r_alt is not None:
+        a, b, h = tab.num(r_lat, si=False), tab.num(r_lon, si=False), tab.num(r_alt)
+        ok = _rtk_valid(a, b, h)
+        lat, lon, alt = np.where(ok, a, lat), np.where(ok, b, lon), np.where(ok, h, alt)
+        sources = {'rtk': int(ok.sum()), 'osd': int((~ok).sum())}
+        cols.update(rtk_lat=r_lat, rtk_lon=r_lon, rtk_alt=r_alt)
+    log = _osd_log(tab, t, 'flightreader', epoch, lat, lon, alt, cols)
+    log.sources = sources
+    return clean_log(log)
+
+
+# ----------------------------------------------------------------------------- writers
+def _iso_ms(t: float) -> str:
+    ms = int(round(t * MS_PER_S))
+    s, rem = divmod(ms, int(MS_PER_S))
+    return datetime.fromtimestamp(s, tz=timezone.utc).strftime('%Y-%m-%dT%H:%M:%S') + \
+        f'.{rem:03d}Z'
+
+
+def write_dji_log_parser_csv(path, log: FlightLog, subsecond: bool = True,
+                             home_alt: Optional[float] = None):
+    """Write ``log`` as dji-log-parser's CSV (SI, yaw -180..180). ``subsecond`` False
+    writes whole-second ``CUSTOM.dateTime`` stamps (the reader then uses ``OSD.flyTime``;
+    ``t`` must start on a whole second for an exact round trip)."""
+    home = float(log.alt[0]) if home_alt is None else float(home_alt)
+    cols = ['CUSTOM.dateTime', 'OSD.flyTime', 'OSD.latitude', 'OSD.longitude', 'OSD.height',
+            'OSD.heightMax', 'OSD.vpsHeight', 'OSD.altitude', 'OSD.xSpeed', 'OSD.ySpeed',
+            'OSD.zSpeed', 'OSD.pitch', 'OSD.roll', 'OSD.yaw', 'OSD.flycState', 'OSD.gpsNum',
+            'OSD.gpsLevel', 'OSD.droneType', 'HOME.latitude', 'HOME.longitude',
+            'HOME.altitude', 'BATTERY.chargeLevel']
+    t0 = float(log.t[0])
+    h = log.alt - home
+    h_max = np.maximum.accumulate(h)
+    yaw = (np.asarray(log.heading_deg) + 180.0) % 360.0 - 180.0
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator='\n')
+    w.writerow(cols)
+    for i in range(len(log)):
+        stamp = (_iso_ms(log.t[i]) if subsecond else datetime.fromtimestamp(
+            math.floor(log.t[i] + 1e-9), tz=timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'))
+        w.writerow([stamp, f'{log.t[i] - t0:.3f}', f'{log.lat[i]:.10f}', f'{log.lon[i]:.10f}',
+                    f'{h[i]:.4f}', f'{h_max[i]:.4f}', '0.0', f'{log.alt[i]:.4f}',
+                    f'{log.vel_ned[i, 0]:.4f}', f'{log.vel_ned[i, 1]:.4f}',
+                    f'{log.vel_ned[i, 2]:.4f}', f'{log.pitch_deg[i]:.4f}',
+                    f'{log.roll_deg[i]:.4f}', f'{yaw[i]:.4f}', 'GPSAtti', 20,
+                    int(log.gps_level[i]), 'Mavic3Enterprise', f'{log.lat[0]:.10f}',
+                    f'{log.lon[0]:.10f}', f'{home:.4f}', 80])
+    Path(path).write_text(buf.getvalue())
+
+
+def write_flightreader_csv(path, log: FlightLog, units: str = 'imperial', sep: str = ',',
+                           rtk: Optional[np.ndarray] = None, sep_line: bool = True,
+                           home_alt: Optional[float] = None):
+    """Write ``log`` as a FlightReader / PhantomHelp CSV: ``sep=`` first line (with
+    ``sep_line``), units in brackets (``imperial``: ft, MPH; ``metric``: m, m/s),
+    ``CUSTOM.updateTime [epoch]`` in ms; a separator other than ``,`` writes decimal
+    commas. ``rtk`` (N, 3) lat, lon, height adds the RTK columns (NaN rows are written
+    empty, as a float solution would leave them); the log's positions go to OSD.*."""
+    if sep not in _SEPARATORS:
+        raise ValueError(f'sep must be one of {_SEPARATORS}, got {sep!r}')
+    f_len, f_spd = _length_speed_factors(units)
+    lu, su = ('ft', 'MPH') if units == 'imperial' else ('m', 'm/s')
+    home = float(log.alt[0]) if home_alt is None else float(home_alt)
+    cols = ['CUSTOM.date [local]', 'CUSTOM.updateTime [local]', 'OSD.flyTime [s]',
+            'OSD.latitude', 'OSD.longitude', f'OSD.height [{lu}]', f'OSD.altitude [{lu}]',
+            f'OSD.hSpeed [{su}]', f'OSD.xSpeed [{su}]', f'OSD.ySpeed [{su}]',
+            f'OSD.zSpeed [{su}]', 'OSD.pitch', 'OSD.roll', 'OSD.yaw', 'OSD.yaw [360]',
+            'OSD.gpsNum', 'OSD.gpsLevel', f'HOME.altitude [{lu}]', 'CUSTOM.updateTime [epoch]']
+    if rtk is not None:
+        rtk = np.asarray(rtk, np.float64).reshape(len(log), 3)
+        cols += ['RTK.aircraftLatitude', 'RTK.aircraftLongitude', 'RTK.aircraftHeight [m]']
+    t0 = float(log.t[0])
+    yaw360 = np.asarray(log.heading_deg) % 360.0
+    yaw180 = (yaw360 + 180.0) % 360.0 - 180.0
+    hspeed = np.linalg.norm(log.vel_ned[:, :2], axis=1)
+    buf = io.StringIO()
+    w = csv.writer(buf, delimiter=sep, lineterminator='\n')
+    if sep_line:
+        buf.write(f'sep={sep}\n')
+    w.writerow(cols)
+    comma = sep != ','
+    for i in range(len(log)):
+        ms = int(round(log.t[i] * MS_PER_S))
+        local = datetime.fromtimestamp(ms // int(MS_PER_S), tz=timezone.utc)
+        row = [local.strftime('%Y/%m/%d'),
+               local.strftime('%H:%M:%S') + f'.{ms % int(MS_PER_S):03d}',
+               f'{log.t[i] - t0:.3f}', f'{log.lat[i]:.10f}', f'{log.lon[i]:.10f}',
+               f'{(log.alt[i] - home) * f_len:.4f}', f'{log.alt[i] * f_len:.4f}',
+               f'{hspeed[i] * f_spd:.4f}', f'{log.vel_ned[i, 0] * f_spd:.4f}',
+               f'{log.vel_ned[i, 1] * f_spd:.4f}', f'{log.vel_ned[i, 2] * f_spd:.4f}',
+               f'{log.pitch_deg[i]:.4f}', f'{log.roll_deg[i]:.4f}', f'{yaw180[i]:.4f}',
+               f'{yaw360[i]:.4f}', 20, int(log.gps_level[i]), f'{home * f_len:.4f}', ms]
+        if rtk is not None:
+            row += ['' if not np.isfinite(v) else f'{v:.{p}f}'
+                    for v, p in zip(rtk[i], (10, 10, 4))]
+        if comma:
+            row = [str(v).replace('.', ',') for v in row]
+        w.writerow(row)
+    Path(path).write_text(buf.getvalue())
+
+
+# ----------------------------------------------------------------------------- cleaning
 def clean_log(log: FlightLog) -> FlightLog:
     """Drop rows without a time or a position, sort by time, drop duplicate stamps, then
     rows without a velocity or a heading (the pose needs both); count each by reason."""
@@ -259,18 +603,53 @@ def clean_log(log: FlightLog) -> FlightLog:
     return log
 
 
-READERS = {'airdata': read_airdata_csv}
+# ----------------------------------------------------------------------------- dispatch
+READERS = {'airdata': read_airdata_csv, 'dji-log-parser': read_dji_log_parser_csv,
+           'flightreader': read_flightreader_csv}
+WRITERS = {'airdata': write_airdata_csv, 'dji-log-parser': write_dji_log_parser_csv,
+           'flightreader': write_flightreader_csv}
 
 
-def read_flight_log(path) -> FlightLog:
-    """Read a DJI CSV export, detecting its layout from the header."""
+def detect_layout(path) -> str:
+    """The layout of a DJI CSV export from its header (one of ``LAYOUTS``): Airdata by its
+    lower-case names; OSD.* names with a ``sep=`` line or ``CUSTOM.updateTime [epoch]`` are
+    FlightReader, else with ``CUSTOM.dateTime`` dji-log-parser, else with bracketed units
+    FlightReader."""
     path = Path(path)
     if not path.is_file():
         raise RecordingError(path, '<file>', 'flight log missing')
     with open(path, errors='replace') as f:
-        first = f.readline()
-    names = {parse_header(c)[0] for c in first.split(',')}
+        head = ''.join(f.readline() for _ in range(2))
+    sep, h, header = _header_names(path, head)
+    parsed = [parse_header(c) for c in header]
+    names = {n for n, _ in parsed}
     if {'time', 'datetime', 'latitude', 'xSpeed'} <= names:
-        return read_airdata_csv(path)
+        return 'airdata'
+    if 'OSD.latitude' in names:
+        epoch = any(n == 'CUSTOM.updateTime' and (u or '').lower() == EPOCH_UNIT
+                    for n, u in parsed)
+        if h == 1 or epoch:
+            return 'flightreader'
+        if 'CUSTOM.dateTime' in names:
+            return 'dji-log-parser'
+        if any(u is not None for n, u in parsed if n.startswith(('OSD.', 'CUSTOM.'))):
+            return 'flightreader'
+    first = head.splitlines()[h] if head.splitlines() else ''
     raise RecordingError(path, '<header>', f'unknown flight-log layout; supported: '
-                                           f'{sorted(READERS)}; header starts {first[:120]!r}')
+                                           f'{sorted(READERS)} (Airdata: time(millisecond), '
+                                           f'datetime(utc), latitude, xSpeed; dji-log-parser: '
+                                           f'CUSTOM.dateTime, OSD.*; FlightReader: sep= line or '
+                                           f'bracketed units, OSD.*); header starts '
+                                           f'{first[:120]!r}')
+
+
+def read_flight_log(path) -> FlightLog:
+    """Read a DJI CSV export, detecting its layout from the header."""
+    return READERS[detect_layout(path)](path)
+
+
+def write_flight_log_csv(path, log: FlightLog, layout: str = 'airdata', **kw):
+    """Write ``log`` in ``layout`` (one of ``LAYOUTS``); ``kw`` go to that writer."""
+    if layout not in WRITERS:
+        raise ValueError(f'unknown flight-log layout {layout!r}; known: {sorted(WRITERS)}')
+    WRITERS[layout](path, log, **kw)

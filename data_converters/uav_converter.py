@@ -6,6 +6,8 @@ One pass per recording:
    the whole recording ``bad_recording``);
 2. turn the log into a pose track on the sensor clock in the platform frame (rows with
    GPSLevel >= ``min_gps_level``; ``t_sensor = t_log - clock_offset_s``; WGS84 -> UTM grid);
+   ``clock_offset_s`` from meta.json, or estimated from radar vs RTK range when it is null
+   (``clock_align``, :mod:`data_converters.clock_align`), else 0 s with a warning;
 3. pick key frames on a ``key_hz`` UTC grid, attach ``num_history`` previous camera frames
    and the ``num_radar_sweeps`` latest radar sweeps, interpolate the drone pose to the key
    time (cubic Hermite on positions with the logged velocities, linear velocity, yaw on the
@@ -337,7 +339,7 @@ class RecordingConverter:
                           valid_log_rows=0, key_candidates=0, kept=0,
                           skipped={r: 0 for r in REASONS}, kept_per_split={s: 0 for s in SPLITS},
                           blocks={s: 0 for s in SPLITS}, log_issues={}, warnings=[],
-                          examples={}, error=None)
+                          examples={}, error=None, clock=None)
         self._radar_cache: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self._image_ok: Dict[int, Optional[RecordingError]] = {}
         self.loaded: Optional[bool] = None   # None: load() not tried yet
@@ -450,6 +452,35 @@ class RecordingConverter:
             self.stats['blocks'][s] += 1
         return span / n if span > 0 else float('inf'), splits
 
+    def _clock_offset(self, ref_ns: int, north: np.ndarray, east: np.ndarray) -> float:
+        """meta.json's ``clock_offset_s`` when set (it wins); else the estimate of
+        :mod:`clock_align` when ``clock_align.enabled``; else (or when that refuses) 0 s
+        with a warning. Records ``stats['clock']``: ``source`` (meta | estimated |
+        assumed_zero), ``offset_s`` and the estimator's result."""
+        meta_path = self.path / Recording.META
+        off = self.rec.meta.clock_offset_s
+        if off is not None:
+            self.stats['clock'] = dict(source='meta', offset_s=float(off))
+            return float(off)
+        ca = self.cfg.get('clock_align')
+        if not ca or not ca.get('enabled', False):
+            self.stats['clock'] = dict(source='assumed_zero', offset_s=0.0, status='disabled')
+            self.stats['warnings'].append(
+                f'{meta_path}: clock_offset_s is null and clock alignment is disabled; '
+                f'assuming 0 s (drone log clock = sensor clock)')
+            return 0.0
+        from .clock_align import align_recording
+        res = align_recording(self.rec, self.log, self.frame, self.cfg, north, east, ref_ns,
+                              self.radar)
+        if res.ok:
+            self.stats['clock'] = dict(source='estimated', **res.as_dict())
+            return float(res.offset_s)
+        self.stats['clock'] = dict(res.as_dict(), source='assumed_zero', offset_s=0.0)
+        self.stats['warnings'].append(
+            f'{meta_path}: clock_offset_s is null and clock alignment refused '
+            f'({res.status}: {res.reason}); assuming 0 s (drone log clock = sensor clock)')
+        return 0.0
+
     # ---------------------------------------------------------------- main loop
     def run(self):
         samples = {s: [] for s in SPLITS}
@@ -465,12 +496,6 @@ class RecordingConverter:
         self.lidar2img = K4 @ self.lidar2cam
         width, height = calib.camera.width, calib.camera.height
         lwh = self.drone.size_lwh
-        offset = meta.clock_offset_s
-        if offset is None:
-            offset = 0.0
-            self.stats['warnings'].append(
-                f'{self.path / Recording.META}: clock_offset_s is null; assuming 0 s '
-                f'(drone log clock = sensor clock)')
         if len(self.grid) == 0:
             return samples, self.stats
         ref_ns = (int(self.cam[0]) // NS) * NS
@@ -478,6 +503,7 @@ class RecordingConverter:
             north, east = self.frame.true_axes_in_grid(cfg.grid_probe_m)
         else:
             north, east = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+        offset = self._clock_offset(ref_ns, north, east)
         track = log_to_track(self.log, self.frame, offset, ref_ns / NS, cfg.min_gps_level,
                              north, east)
         key_ns = np.where(self.key_idx >= 0, self.cam[np.clip(self.key_idx, 0, None)], self.grid)
@@ -590,6 +616,7 @@ class RecordingConverter:
                 'timestamp_ns': int(kns),
                 'scene': meta.scene, 'lighting': meta.lighting, 'drone_model': meta.drone_model,
                 'camera_pitch_deg': float(meta.camera_pitch_deg),
+                'clock_offset_s': float(offset),
                 'ego2global': _mat(np.eye(4)), 'lidar2ego': _mat(np.eye(4)),
                 'images': {CAM: self._camera_info(stamps[0])},
                 'img_sweeps': [{CAM: self._camera_info(s)} for s in stamps[1:]],
@@ -636,7 +663,9 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
     cpu = time.process_time() - cpu_start
     meta = {'dataset': 'srcf-uav', 'info_version': INFO_VERSION, 'classes': CLASSES,
             'categories': {c: i for i, c in enumerate(CLASSES)},
-            'converter_cfg': _cfg_dict(cfg)}
+            'converter_cfg': _cfg_dict(cfg),
+            'clock_offsets': {st['recording']: st['clock'] for st in stats
+                              if st.get('clock') is not None}}
     idx = 0
     files = {}
     for s in SPLITS:
@@ -698,6 +727,15 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
         coverage[s] = [list(m) for m in missing]
         for m in missing:
             warnings.append(f'split {s} has no sample of (scene, lighting, drone) = {m}')
+    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'refused': {}}
+    for st in stats:
+        c = st.get('clock')
+        if st['error'] is not None or c is None:
+            continue
+        clock[c['source']] += 1
+        if c['source'] == 'assumed_zero':
+            clock['refused'][c['status']] = clock['refused'].get(c['status'], 0) + 1
+    totals['clock_offset'] = clock
     n_cand = totals['key_candidates']
     return {'recordings': stats, 'totals': totals, 'per_split': per_split,
             'missing_conditions': coverage, 'log_issues': dict(issues), 'warnings': warnings,
@@ -743,6 +781,27 @@ def format_summary(summary: dict) -> str:
         if st.get('log_issues'):
             lines.append(f"log issues {st['recording']}: " + ', '.join(
                 f'{k}={v}' for k, v in sorted(st['log_issues'].items())))
+    for st in summary['recordings']:
+        c = st.get('clock')
+        if c is None or c['source'] == 'meta':
+            continue
+        if c['source'] == 'estimated':
+            mt = c['metrics']
+            std = c.get('offset_std_s')
+            da = mt.get('doppler_agreement')
+            lines.append(f"clock {st['recording']}: estimated {c['offset_s']:+.4f} s "
+                         f"(+- {'?' if std is None else f'{std:.4f}'} s, confidence "
+                         f"{c['confidence']:.2f}, {mt.get('n_associated', 0)}/"
+                         f"{mt.get('n_sweeps', 0)} sweeps, Doppler agreement "
+                         f"{'n/a' if da is None else f'{da:.2f}'})")
+        else:
+            lines.append(f"clock {st['recording']}: assumed 0 s ({c['status']})")
+    co = summary['totals'].get('clock_offset')
+    if co:
+        lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "
+                     f"assumed_zero={co['assumed_zero']}" + (
+                         ' (' + ', '.join(f'{k}={v}' for k, v in sorted(co['refused'].items()))
+                         + ')' if co['refused'] else ''))
     if summary['log_issues']:
         lines.append('log issues total: ' + ', '.join(f'{k}={v}' for k, v in
                                                       sorted(summary['log_issues'].items())))

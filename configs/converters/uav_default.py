@@ -19,6 +19,39 @@ grid_correction = True
 # geodesic step (m) used to measure the grid directions of true north / east
 grid_probe_m = 1.0
 
+# ---------------------------------------------------------------- clock alignment
+# When meta.json's clock_offset_s is null, estimate it from the recording: the drone's radar
+# range against the RTK range (data_converters/clock_align.py; docs/data_format.md "Time").
+# An explicit clock_offset_s in meta.json always wins. On failure the converter assumes 0 s,
+# warns and reports the reason.
+clock_align = dict(
+    enabled=True,
+    search_s=5.0,                 # candidate offsets within +- this (s)
+    coarse_step_s=0.02,           # coarse grid (s): << range_sigma_m / the fastest range rate
+    fine_step_s=0.002,            # refinement grid (s), then a parabola through the minimum
+    refine_halfwidth_s=0.1,       # refinement within +- this (s) of the coarse peak
+    refine_iterations=2,          # associate -> refine rounds
+    range_sigma_m=0.3,            # coarse score: Gaussian range agreement width (m)
+    gate_m=3.0,                   # position gate around the predicted drone: at least this (m)
+    gate_angle_deg=15.0,          # ... or this angle times the range (radar angle noise)
+    assoc_range_gate_m=1.0,       # associated points: within this (m) of the predicted range
+    min_point_range_m=1.0,        # ignore nearer points (Tx-Rx leakage)
+    max_range_bias_m=0.5,         # radar range bias absorbed by the fit (scattering centre)
+    huber_m=0.2,                  # Huber threshold of the range residual (m)
+    min_overlap=0.5,              # a candidate offset needs log rows for this share of sweeps
+    min_range_std_m=0.5,          # RTK range spread below this (m): `hovering`
+    min_range_rate_mps=0.5,       # "motion" = |range rate| >= this (m/s) ...
+    min_motion_s=5.0,             # ... for at least this long (s), else `too_little_motion`
+    min_associated_s=5.0,         # sweeps with a drone return: at least this long (s)
+    peak_exclusion_s=0.5,         # the second peak is sought farther than this (s)
+    max_peak_ratio=0.8,           # second / best coarse score above this: `ambiguous_peak`
+    doppler_v_max_mps=None,       # radar's unambiguous |v_r| (wrap); None: unknown, then ...
+    doppler_check_max_mps=4.0,    # ... only sweeps with |range rate| <= this are checked
+    doppler_tol_mps=0.5,          # v_r agrees with the RTK range rate within this (m/s)
+    min_doppler_agreement=0.5,    # agreeing share of checked sweeps, else `doppler_mismatch`
+    max_chunk_elements=2_000_000,  # memory cap of the coarse search (offsets x points)
+)
+
 # ---------------------------------------------------------------- key frames
 # key frames on a UTC grid of this rate (paper: 5 Hz)
 key_hz = 5.0

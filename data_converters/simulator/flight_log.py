@@ -1,5 +1,6 @@
 """The drone's DJI log from the flight truth: the drone's rate and clock, RTK noise, GPS
-level drop-outs and missing rows, written as an Airdata CSV export.
+level drop-outs and missing rows, written as a DJI CSV export (``csv_layout``: Airdata by
+default, dji-log-parser or FlightReader; see ``data_converters/dji_log.py``).
 
 Clock: the log clock = sensor clock + ``clock_offset_s`` (meta.json's convention: a row at
 ``t_log`` happened at sensor time ``t_log - clock_offset_s``). The first row falls on a whole
@@ -11,12 +12,13 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from ..dji_log import FlightLog, write_airdata_csv
+from ..dji_log import LAYOUTS, FlightLog, write_flight_log_csv
 from ..drones import DroneSpec
 from ..geo import PlatformFrame
 from .trajectory import Flight
 
-_REQUIRED = ('units', 'rtk_noise', 'velocity_sigma_mps', 'attitude_sigma_deg',
+_REQUIRED = ('csv_layout', 'csv_sep', 'csv_rtk_columns', 'units', 'rtk_noise',
+             'velocity_sigma_mps', 'attitude_sigma_deg',
              'gps_level_nominal', 'dropout_per_min', 'dropout_s', 'dropout_levels',
              'dropout_sigma_h_m', 'dropout_sigma_v_m', 'gap_per_min', 'gap_s',
              'clock_offset_s', 'clock_offset_range_s')
@@ -103,9 +105,21 @@ def make_flight_log(flight: Flight, drone: DroneSpec, frame: PlatformFrame, cfg:
 
 
 def write_flight_log(path, log: FlightLog, cfg: dict, home_xyz: Optional[np.ndarray] = None):
-    """Write ``log`` as an Airdata export in ``cfg['units']`` (imperial | metric)."""
+    """Write ``log`` in ``cfg['csv_layout']``: Airdata (``units`` imperial | metric),
+    dji-log-parser (SI) or FlightReader (``units``, ``csv_sep``, ``csv_rtk_columns``)."""
     _check(cfg)
-    write_airdata_csv(path, log, units=cfg['units'], home_xyz=home_xyz)
+    layout = cfg['csv_layout']
+    if layout not in LAYOUTS:
+        raise ValueError(f'config log: field csv_layout: {layout!r} is not one of {LAYOUTS}')
+    if layout == 'airdata':
+        kw = dict(units=cfg['units'], home_xyz=home_xyz)
+    elif layout == 'flightreader':
+        rtk = (np.stack([log.lat, log.lon, log.alt], axis=1) if cfg['csv_rtk_columns']
+               else None)
+        kw = dict(units=cfg['units'], sep=cfg['csv_sep'], rtk=rtk)
+    else:
+        kw = {}
+    write_flight_log_csv(path, log, layout, **kw)
 
 
 __all__ = ['make_flight_log', 'write_flight_log', 'sample_clock_offset']

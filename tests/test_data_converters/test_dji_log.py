@@ -1,8 +1,11 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from data_converters.dji_log import (FlightLog, airdata_columns, parse_header, read_flight_log,
-                                     write_airdata_csv)
+                                     write_airdata_csv, write_dji_log_parser_csv,
+                                     write_flight_log_csv, write_flightreader_csv)
 from data_converters.recording import RecordingError
 
 
@@ -119,4 +122,200 @@ def test_empty_time_column_or_no_valid_row(tmp_path):
     assert len(back) == 0 and back.issues == {'no_position': 5}
     _blank_cells(p, 'time(millisecond)', range(1, 6))
     with pytest.raises(RecordingError, match=r'field time\(millisecond\): no row has a time'):
+        read_flight_log(p)
+
+
+# ----------------------------------------------------------------------------- all layouts
+# The simulator's flight, logged without noise, written in every layout and read back.
+_ROOT = Path(__file__).resolve().parents[2]
+_T0 = 1717225200.0
+_OFFSET = 0.37
+
+
+@pytest.fixture(scope='module')
+def sim():
+    from mmengine import Config
+
+    from data_converters.drones import get_drone
+    from data_converters.geo import PlatformFrame
+    from data_converters.simulator.flight_log import make_flight_log
+    from data_converters.simulator.trajectory import Flight
+    cfg = Config.fromfile(str(_ROOT / 'configs/simulator/_base_/flight.py')).to_dict()
+    flight = Flight.sample(cfg['flight'], np.random.default_rng(0), 6.0, _T0)
+    o = cfg['log']['origin']
+    frame = PlatformFrame(o['lat'], o['lon'], o['alt'])
+    lc = dict(cfg['log'], rtk_noise=False, dropout_per_min=0.0, gap_per_min=0.0)
+    log, _ = make_flight_log(flight, get_drone('m350rtk'), frame, lc,
+                             np.random.default_rng(1), clock_offset_s=_OFFSET)
+    return flight, frame, lc, log
+
+
+LAYOUT_CASES = {
+    'airdata-imperial': dict(csv_layout='airdata', units='imperial'),
+    'airdata-metric': dict(csv_layout='airdata', units='metric'),
+    'dji-log-parser': dict(csv_layout='dji-log-parser'),
+    'flightreader-imperial': dict(csv_layout='flightreader', units='imperial'),
+    'flightreader-metric': dict(csv_layout='flightreader', units='metric'),
+    'flightreader-semicolon': dict(csv_layout='flightreader', units='metric', csv_sep=';'),
+    'flightreader-rtk': dict(csv_layout='flightreader', units='imperial', csv_rtk_columns=True),
+}
+
+
+def _check_against_truth(back, flight, frame, n):
+    """Positions within 1 cm, velocities within 0.01 m/s of the simulator's truth."""
+    assert len(back) == n and back.issues == {}
+    truth = flight.states_at(back.t - _OFFSET)         # rows are on the drone clock
+    xyz = frame.to_platform(back.lat, back.lon, back.alt)
+    assert np.abs(xyz - truth.position).max() < 0.01
+    vxy = frame.true_ne_to_grid(back.vel_ned[:, :2])   # the log's north is true north
+    assert np.abs(vxy - truth.velocity[:, :2]).max() < 0.01
+    assert np.abs(-back.vel_ned[:, 2] - truth.velocity[:, 2]).max() < 0.01
+    h = np.radians(back.heading_deg)
+    nose = frame.true_ne_to_grid(np.stack([np.cos(h), np.sin(h)], axis=1))
+    yaw = np.arctan2(nose[:, 1], nose[:, 0])
+    assert np.abs(np.angle(np.exp(1j * (yaw - truth.yaw)))).max() < np.radians(0.01)
+    assert np.all((back.heading_deg >= 0) & (back.heading_deg < 360))
+
+
+@pytest.mark.parametrize('case', sorted(LAYOUT_CASES))
+def test_every_layout_parses_to_the_simulated_truth(sim, tmp_path, case):
+    from data_converters.dji_log import detect_layout
+    from data_converters.simulator.flight_log import write_flight_log
+    flight, frame, lc, log = sim
+    opts = LAYOUT_CASES[case]
+    p = tmp_path / 'flight_log.csv'
+    write_flight_log(p, log, dict(lc, **opts))     # the simulator's writer, as configured
+    assert detect_layout(p) == opts['csv_layout']
+    back = read_flight_log(p)
+    assert back.layout == opts['csv_layout']
+    np.testing.assert_allclose(back.t, log.t, atol=1e-6)   # sub-second time
+    assert back.rate_hz == pytest.approx(10.0)             # inferred from the rows
+    np.testing.assert_array_equal(back.gps_level, log.gps_level)
+    _check_against_truth(back, flight, frame, len(log))
+    if opts.get('csv_rtk_columns'):
+        assert back.sources == {'rtk': len(log), 'osd': 0}
+
+
+def test_header_units_are_parsed_not_assumed(sim, tmp_path):
+    """The same log in imperial and metric FlightReader files: the numbers differ by the
+    unit factors, the parsed values do not."""
+    _, _, _, log = sim
+    a, b = tmp_path / 'imp.csv', tmp_path / 'met.csv'
+    write_flightreader_csv(a, log, units='imperial')
+    write_flightreader_csv(b, log, units='metric')
+    head = a.read_text().splitlines()
+    assert head[0] == 'sep=,' and 'OSD.xSpeed [MPH]' in head[1] and 'OSD.height [ft]' in head[1]
+    assert 'OSD.xSpeed [m/s]' in b.read_text().splitlines()[1]
+    ra, rb = read_flight_log(a), read_flight_log(b)
+    np.testing.assert_allclose(ra.vel_ned, rb.vel_ned, atol=1e-4)
+    np.testing.assert_allclose(ra.alt, rb.alt, atol=1e-4)
+    assert ra.columns['vel_n'] == 'OSD.xSpeed [MPH]'
+
+
+def test_semicolon_separator_and_decimal_comma(sim, tmp_path):
+    flight, frame, _, log = sim
+    for sep_line in (True, False):                 # the separator sniffed without sep=;
+        p = tmp_path / f'eu_{sep_line}.csv'
+        write_flightreader_csv(p, log, units='metric', sep=';', sep_line=sep_line)
+        lines = p.read_text().splitlines()
+        assert (lines[0] == 'sep=;') == sep_line
+        row = lines[2 if sep_line else 1].split(';')
+        assert ',' in row[3] and '.' not in row[3]         # OSD.latitude with a decimal comma
+        back = read_flight_log(p)
+        assert back.layout == 'flightreader'
+        _check_against_truth(back, flight, frame, len(log))
+
+
+def test_dji_log_parser_whole_second_stamps_use_fly_time(sim, tmp_path):
+    flight, frame, _, log = sim
+    p = tmp_path / 'dlp.csv'
+    write_dji_log_parser_csv(p, log, subsecond=False)
+    stamps = [r.split(',')[0] for r in p.read_text().splitlines()[1:4]]
+    assert '.' not in stamps[0] and stamps[0] == stamps[1]   # 1 s resolution
+    back = read_flight_log(p)
+    np.testing.assert_allclose(back.t, log.t, atol=1e-6)
+    assert back.columns['t'] == 'OSD.flyTime'
+    _check_against_truth(back, flight, frame, len(log))
+    # RFC 3339 with a zone offset is honoured
+    q = tmp_path / 'zone.csv'
+    write_dji_log_parser_csv(q, log)
+    lines = q.read_text().splitlines()
+    first = lines[1].split(',')[0]                   # e.g. 2024-06-01T06:59:59.000Z
+    hour = int(first[11:13])
+    lines[1] = f'{first[:11]}{hour + 2:02d}{first[13:-1]}+02:00' + lines[1][len(first):]
+    q.write_text('\n'.join(lines) + '\n')
+    assert read_flight_log(q).t[0] == pytest.approx(log.t[0], abs=1e-6)
+
+
+def test_rtk_columns_preferred_where_valid(sim, tmp_path):
+    """OSD positions off by ~10 m, RTK columns exact except a few rows without a fix:
+    those rows fall back to OSD and are counted."""
+    flight, frame, _, log = sim
+    rtk = np.stack([log.lat, log.lon, log.alt], axis=1)
+    osd = log.select(np.ones(len(log), bool))
+    osd.lat = log.lat + 1e-4
+    osd.alt = log.alt + 5.0
+    no_fix = np.zeros(len(log), bool)
+    no_fix[[3, 4, 10]] = True
+    rtk[no_fix] = np.nan
+    rtk[20, :2] = 0.0                             # 0/0: an invalid RTK solution
+    no_fix[20] = True
+    p = tmp_path / 'rtk.csv'
+    write_flightreader_csv(p, osd, units='metric', sep=';', rtk=rtk)
+    back = read_flight_log(p)
+    assert back.sources == {'rtk': len(log) - 4, 'osd': 4}
+    np.testing.assert_allclose(back.lat[~no_fix], log.lat[~no_fix], atol=1e-9)
+    np.testing.assert_allclose(back.alt[~no_fix], log.alt[~no_fix], atol=1e-3)
+    np.testing.assert_allclose(back.lat[no_fix], osd.lat[no_fix], atol=1e-9)
+    np.testing.assert_allclose(back.alt[no_fix], osd.alt[no_fix], atol=1e-3)
+
+
+@pytest.mark.parametrize('layout,column,bad', [
+    ('flightreader', 'OSD.xSpeed [MPH]', 'OSD.xSpeed [furlong/fortnight]'),
+    ('flightreader', 'OSD.altitude [ft]', 'OSD.altitude [cubit]'),
+    ('dji-log-parser', 'OSD.ySpeed', 'OSD.ySpeed [parsec/h]'),
+])
+def test_unparseable_unit_names_file_and_column(sim, tmp_path, layout, column, bad):
+    _, _, _, log = sim
+    p = tmp_path / 'log.csv'
+    write_flight_log_csv(p, log, layout)
+    p.write_text(p.read_text().replace(column, bad, 1))
+    with pytest.raises(RecordingError, match='cannot parse unit') as e:
+        read_flight_log(p)
+    assert e.value.path == str(p) and e.value.field == bad
+    assert str(p) in str(e.value) and bad in str(e.value)
+
+
+def test_unknown_layout_and_broken_osd_files_name_file_and_column(sim, tmp_path):
+    _, _, _, log = sim
+    p = tmp_path / 'odd.csv'
+    p.write_text('sep=,\nfoo [m],bar\n1,2\n')
+    with pytest.raises(RecordingError, match='unknown flight-log layout') as e:
+        read_flight_log(p)
+    assert e.value.path == str(p) and str(p) in str(e.value)
+    # FlightReader without its epoch column
+    write_flightreader_csv(p, log)
+    p.write_text(p.read_text().replace('CUSTOM.updateTime [epoch]', 'CUSTOM.updateTime [x]'))
+    with pytest.raises(RecordingError, match=r'CUSTOM.updateTime \[epoch\]: missing'):
+        read_flight_log(p)
+    # dji-log-parser: a broken stamp names the column and the file line
+    write_dji_log_parser_csv(p, log)
+    lines = p.read_text().splitlines()
+    lines[5] = 'yesterday' + lines[5][lines[5].index(','):]
+    p.write_text('\n'.join(lines) + '\n')
+    with pytest.raises(RecordingError, match=r'field CUSTOM.dateTime: row 6: cannot parse'):
+        read_flight_log(p)
+    # a required OSD column missing
+    write_dji_log_parser_csv(p, log)
+    p.write_text(p.read_text().replace('OSD.gpsLevel', 'OSD.gpsLvl'))
+    with pytest.raises(RecordingError, match=r"missing columns \['OSD.gpsLevel'\]"):
+        read_flight_log(p)
+    # a decimal-comma file: a non-number names its column and line
+    write_flightreader_csv(p, log, sep=';')
+    lines = p.read_text().splitlines()
+    cells = lines[4].split(';')
+    cells[3] = 'n/a'
+    lines[4] = ';'.join(cells)
+    p.write_text('\n'.join(lines) + '\n')
+    with pytest.raises(RecordingError, match=r'field OSD.latitude: row 5: not a number'):
         read_flight_log(p)

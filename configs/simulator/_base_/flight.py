@@ -43,7 +43,12 @@ flight = dict(
 )
 
 log = dict(
-    units='imperial',             # imperial | metric Airdata export
+    # CSV export layout written (data_converters/dji_log.py LAYOUTS): airdata |
+    # dji-log-parser | flightreader
+    csv_layout='airdata',
+    units='imperial',             # imperial | metric (airdata, flightreader; dji-log-parser SI)
+    csv_sep=',',                  # flightreader: , | ; | tab (not ',' -> decimal commas)
+    csv_rtk_columns=False,        # flightreader: add RTK.aircraft* columns (same positions)
     rtk_noise=True,               # False: exact positions (tests)
     velocity_sigma_mps=0.02,
     attitude_sigma_deg=0.1,

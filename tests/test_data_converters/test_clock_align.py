@@ -1,0 +1,172 @@
+"""Clock alignment (data_converters/clock_align.py): the drone log's offset recovered from
+the radar range against the RTK range, its refusals, and the converter's use of it."""
+from pathlib import Path
+
+import mmengine
+import numpy as np
+import pytest
+
+from data_converters import simulate
+from data_converters import uav_converter as uc
+from data_converters.clock_align import REFUSALS, estimate_recording_offset
+from data_converters.recording import Recording, list_recordings
+
+try:
+    from . import _recording_factory as rf
+except ImportError:  # rootdir-style test collection (no package)
+    import _recording_factory as rf
+
+ROOT = Path(__file__).resolve().parents[2]
+SIM_CONFIG = str(ROOT / 'configs/simulator/uav_sim_small.py')
+RADAR_HZ = 20.0                        # the simulator config's radar rate
+
+
+def _cfg(**kw):
+    return uc.load_config(options=dict(show_progress=False, **kw))
+
+
+def _simulate(out, offset, seed=0, duration=20.0, extra=()):
+    """One small simulated recording (tiny, slow camera: the radar and the log matter) with
+    ``offset`` injected and hidden from meta.json (truth in meta extra)."""
+    simulate.main(['--config', SIM_CONFIG, '--out-dir', str(out), '--seed', str(seed),
+                   '--num-recordings', '1', '--duration-s', str(duration), '--cfg-options',
+                   'image_size=(96,54)', 'camera_fps=5.0', 'hide_clock_offset=True',
+                   f'log.clock_offset_s={offset}', *extra])
+    return list_recordings(out)[0]
+
+
+@pytest.mark.parametrize('offset,seed,layout', [
+    (-2.0, 0, 'airdata'), (-1.1, 1, 'airdata'), (-0.5, 2, 'dji-log-parser'),
+    (0.0, 0, 'airdata'), (0.45, 1, 'flightreader'), (1.3, 2, 'airdata'),
+    (2.0, 1, 'flightreader;')])
+def test_recovers_injected_offset_within_one_radar_frame(tmp_path, offset, seed, layout):
+    # the simulator writes the log in several CSV layouts (`;`: decimal commas)
+    opts = [f'log.csv_layout={layout.rstrip(";")}'] + (
+        ['log.csv_sep=;', 'log.units=metric'] if layout.endswith(';') else [])
+    path = _simulate(tmp_path, offset, seed, extra=opts)
+    assert Recording(path).meta.clock_offset_s is None
+    head = (Path(path) / 'flight_log.csv').read_text().splitlines()[:2]
+    assert (head[0] == 'sep=;') == layout.endswith(';')
+    res = estimate_recording_offset(path, _cfg())
+    assert res.metrics['motion_s'] >= 10.0           # the claim is for >= 10 s of motion
+    assert res.ok, (res.status, res.reason)
+    assert abs(res.offset_s - offset) < 1.0 / RADAR_HZ
+    assert res.offset_std_s < 1.0 / RADAR_HZ
+    assert 0.5 < res.confidence <= 1.0
+    m = res.metrics
+    assert m['doppler_agreement'] > 0.8 and m['peak_ratio'] < 0.5
+    assert m['n_associated'] > 0.3 * m['n_sweeps']
+
+
+def _factory(tmp_path, **kw):
+    spec = dict(duration_s=12.0, camera_fps=10.0, clock_offset_s=None, true_offset_s=1.0)
+    spec.update(kw)
+    return rf.make_recording(tmp_path / 'src', rf.FactorySpec(**spec))
+
+
+def test_factory_offset_and_refusals(tmp_path):
+    truth = _factory(tmp_path / 'moving')
+    res = estimate_recording_offset(truth.root, _cfg())
+    assert res.ok and abs(res.offset_s - 1.0) < 0.01
+    # hovering only: the range does not change
+    res = estimate_recording_offset(_factory(tmp_path / 'hover', v=(0.0, 0.0, 0.0),
+                                             yaw_rate=0.0).root, _cfg())
+    assert res.status == 'hovering' and res.offset_s is None
+    assert 'hovers' in res.reason
+    # no radar returns at all
+    res = estimate_recording_offset(
+        _factory(tmp_path / 'empty', empty_sweeps=range(200)).root, _cfg())
+    assert res.status == 'no_radar_returns' and '0 point(s)' in res.reason
+    # too little motion: 3 s flying straight away from the radar
+    res = estimate_recording_offset(_factory(tmp_path / 'short', duration_s=3.0,
+                                             v=(0.0, 2.0, 0.0)).root, _cfg())
+    assert res.status == 'too_little_motion' and res.metrics['range_std_m'] > 1.0
+    # the offset outside the search window
+    res = estimate_recording_offset(truth.root, _cfg(**{'clock_align.search_s': 0.5}))
+    assert res.status in ('at_search_edge', 'ambiguous_peak')
+    assert set(REFUSALS) >= {'hovering', 'no_radar_returns', 'too_little_motion'}
+
+
+def test_doppler_cross_check_catches_a_wrong_sign(tmp_path):
+    """Radial velocities of the wrong sign disagree with d(range)/dt: refused."""
+    truth = _factory(tmp_path)
+    for s in truth.radar_ns:
+        p = truth.radar_path(s)
+        pts = np.fromfile(p, '<f4').reshape(-1, 6)
+        pts[:, 3] *= -1
+        pts.tofile(p)
+    res = estimate_recording_offset(truth.root, _cfg())
+    assert res.status == 'doppler_mismatch', (res.status, res.reason)
+    assert abs(res.metrics['rejected_offset_s'] - 1.0) < 0.01   # the range still aligned
+
+
+def _centres(out):
+    smp = []
+    for s in uc.SPLITS:
+        smp += mmengine.load(str(out / f'uav_infos_{s}.pkl'))['data_list']
+    return smp
+
+
+def test_converter_meta_override_wins_and_null_is_estimated(tmp_path):
+    # meta says 0 (explicit) while the log really runs 1 s ahead: the user's value is used
+    t_meta = _factory(tmp_path / 'a', clock_offset_s=0.0, name='meta')
+    t_null = _factory(tmp_path / 'a', clock_offset_s=None, name='null')
+    out = tmp_path / 'out'
+    summary = uc.convert(tmp_path / 'a' / 'src', out, 'uav', _cfg(block_s=100.0,
+                         min_blocks_per_split=0), verbose=False)
+    clocks = {st['recording']: st['clock'] for st in summary['recordings']}
+    assert clocks['meta'] == {'source': 'meta', 'offset_s': 0.0}
+    assert clocks['null']['source'] == 'estimated'
+    assert abs(clocks['null']['offset_s'] - 1.0) < 0.01
+    assert summary['totals']['clock_offset'] == {'meta': 1, 'estimated': 1, 'assumed_zero': 0,
+                                                 'refused': {}}
+    assert 'clock null: estimated +1.00' in uc.format_summary(summary)
+    errs = {'meta': [], 'null': []}
+    infos = mmengine.load(str(out / 'uav_infos_train.pkl'))
+    assert infos['metainfo']['clock_offsets']['null']['source'] == 'estimated'
+    for smp in _centres(out):
+        t = {'meta': t_meta, 'null': t_null}[smp['recording']]
+        pos, _, _ = t.pose([smp['timestamp_ns']])
+        box = smp['instances'][0]['bbox_3d']
+        c = np.array(box[:3]) + [0, 0, box[5] / 2]
+        errs[smp['recording']].append(np.linalg.norm(c - pos[0]))
+        assert smp['clock_offset_s'] == pytest.approx(clocks[smp['recording']]['offset_s'])
+    assert len(errs['null']) > 10 and max(errs['null']) < 0.03       # boxes match the truth
+    assert len(errs['meta']) > 10 and min(errs['meta']) > 1.5        # 1 s x ~2 m/s off
+
+
+def test_converter_refusal_falls_back_to_zero_and_is_counted(tmp_path):
+    _factory(tmp_path, v=(0.0, 0.0, 0.0), yaw_rate=0.0, true_offset_s=None)
+    summary = uc.convert(tmp_path / 'src', tmp_path / 'out', 'uav',
+                         _cfg(block_s=100.0, min_blocks_per_split=0), verbose=False)
+    st = summary['recordings'][0]
+    assert st['clock']['source'] == 'assumed_zero' and st['clock']['status'] == 'hovering'
+    assert summary['totals']['clock_offset']['refused'] == {'hovering': 1}
+    assert any('clock alignment refused (hovering' in w for w in summary['warnings'])
+    assert 'assumed_zero=1 (hovering=1)' in uc.format_summary(summary)
+    # disabled: no estimate, the old warning
+    summary = uc.convert(tmp_path / 'src', tmp_path / 'out2', 'uav',
+                         _cfg(block_s=100.0, min_blocks_per_split=0,
+                              **{'clock_align.enabled': False}), verbose=False)
+    assert summary['recordings'][0]['clock']['status'] == 'disabled'
+    assert any('clock alignment is disabled' in w for w in summary['warnings'])
+
+
+def test_converter_uses_the_estimate_on_a_simulated_recording(tmp_path):
+    """Simulated flight, offset hidden: the converter's boxes match sim_truth.npz."""
+    offset = 1.3
+    path = _simulate(tmp_path / 'rec', offset, seed=2)
+    out = tmp_path / 'out'
+    summary = uc.convert(tmp_path / 'rec', out, 'uav',
+                         _cfg(split_ratios=dict(train=1.0, val=0.0, test=0.0)), verbose=False)
+    clock = summary['recordings'][0]['clock']
+    assert clock['source'] == 'estimated' and abs(clock['offset_s'] - offset) < 0.05
+    truth = np.load(Path(path) / 'sim_truth.npz')
+    errs = []
+    for smp in _centres(out):
+        i = int(np.flatnonzero(truth['camera_stamp_ns'] == smp['timestamp_ns'])[0])
+        box = smp['instances'][0]['bbox_3d']
+        c = np.array(box[:3]) + [0, 0, box[5] / 2]
+        errs.append(np.linalg.norm(c - truth['position'][i]))
+    assert len(errs) > 20
+    assert np.median(errs) < 0.05 and max(errs) < 0.15
