@@ -98,8 +98,8 @@ def run_one(config: str, args, out_q):
     from mmdet3d.registry import DATASETS, MODELS
     from mmengine.dataset import pseudo_collate
 
-    # the config's test pipeline on the requested split (a config may have no test loader
-    # yet, e.g. before it has an evaluator)
+    # the config's test pipeline on the requested split (the train loader's dataset
+    # settings for a config without a test loader)
     loader = cfg.get('test_dataloader') or cfg.train_dataloader
     ds_cfg = dict(loader.dataset, data_root=args.data_root, test_mode=True,
                   ann_file=f'uav_infos_{args.split}.pkl', pipeline=cfg.test_pipeline)

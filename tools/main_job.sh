@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # The main job: install (idempotent), simulate a small radar-camera UAV dataset, convert it
-# to mmdet3d info files (prints the converter's summary table), write browse images and
-# train the CPU-sized SRCF-UAV config with mim (checkpoint in <work_dir>/train).
+# to mmdet3d info files (prints the converter's summary table), write browse images, train
+# the CPU-sized SRCF-UAV config with mim, test it with UAVMetric (`mim test`), do the same
+# for the SparseBEV baseline at the same size and budget, then print the paper's Table I /
+# Table V for both and write Figs. 5/6-style visualisations.
 #   bash tools/main_job.sh [work_dir]        (default: work_dirs/main_job)
-# Environment: SIM_CONFIG, SEED, TRAIN_CONFIG override the simulator config, its seed and
-# the training config.
+# Environment: SIM_CONFIG, SEED, TRAIN_CONFIG, BASELINE_CONFIG override the simulator
+# config, its seed and the two model configs; BASELINE=0 skips the baseline.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$here/tools/install.sh"
@@ -18,23 +20,59 @@ export OMP_NUM_THREADS="${OMP_NUM_THREADS:-2}" MPLBACKEND=Agg
 mkdir -p "$work"
 start=$(date +%s)
 
-echo "== 1/4 simulate ($sim_cfg, seed $seed) -> $work/data/recordings"
+echo "== 1/6 simulate ($sim_cfg, seed $seed) -> $work/data/recordings"
 "$py" data_converters/simulate.py --config "$sim_cfg" --out-dir "$work/data/recordings" \
   --seed "$seed"
 
-echo "== 2/4 convert -> $work/data (info files)"
+echo "== 2/6 convert -> $work/data (info files)"
 "$py" data_converters/create_data.py uav --root-path "$work/data/recordings" \
   --out-dir "$work/data" --extra-tag uav --config configs/converters/uav_small.py
 
-echo "== 3/4 browse images -> $work/browse"
+echo "== 3/6 browse images -> $work/browse"
 "$py" tools/browse_dataset.py configs/_base_/datasets/uav_radar_camera.py --split val \
   --out-dir "$work/browse" --num 8 --data-root "$work/data/"
 "$py" tools/dataset_stats.py "$work"/data/uav_infos_*.pkl
 
 train_cfg="${TRAIN_CONFIG:-configs/srcf_uav/srcf-uav-cpu_r18_4f_192x512_1e_uav.py}"
-echo "== 4/4 train $train_cfg -> $work/train"
-"$venv/bin/mim" train mmdet3d "$train_cfg" --launcher none --work-dir "$work/train" \
-  --cfg-options "train_dataloader.dataset.data_root=$work/data/"
-ls "$work"/train/*.pth
+base_cfg="${BASELINE_CONFIG:-configs/baselines/sparsebev-cpu_r18_4f_192x512_1e_uav.py}"
+data_opts=("train_dataloader.dataset.data_root=$work/data/"
+           "test_dataloader.dataset.data_root=$work/data/")
+
+ckpt_of() { ls -t "$work/$1"/train/epoch_*.pth | head -1; }
+
+# train_and_test NAME CONFIG: `mim train` then `mim test` on the test split (UAVMetric
+# prints Table I's row and the breakdowns, and writes uav_metric.json in the test dir)
+train_and_test() {
+  local name="$1" cfg="$2"
+  echo "== train $name ($cfg) -> $work/$name/train"
+  "$venv/bin/mim" train mmdet3d "$cfg" --launcher none --work-dir "$work/$name/train" \
+    --cfg-options "${data_opts[@]}"
+  local ckpt
+  ckpt="$(ckpt_of "$name")"
+  echo "== test $name ($ckpt) -> $work/$name/test"
+  "$venv/bin/mim" test mmdet3d "$cfg" --checkpoint "$ckpt" --launcher none \
+    --work-dir "$work/$name/test" --cfg-options "${data_opts[@]}"
+}
+
+echo "== 4/6 SRCF-UAV"
+train_and_test srcf_uav "$train_cfg"
+reports=("$work/srcf_uav/test")
+vis_methods=()
+if [ "${BASELINE:-1}" != 0 ]; then
+  echo "== 5/6 SparseBEV baseline (same size and budget)"
+  train_and_test sparsebev "$base_cfg"
+  reports+=("$work/sparsebev/test")
+  vis_methods=(--method SparseBEV "$base_cfg" "$(ckpt_of sparsebev)")
+else
+  echo "== 5/6 SparseBEV baseline skipped (BASELINE=0)"
+fi
+
+echo "== 6/6 results and visualisations -> $work/results.md, $work/vis"
+"$py" tools/results_table.py "${reports[@]}" --breakdown --markdown "$work/results.md"
+# Figs. 5 / 6: key image (GT green, SRCF-UAV red) over the BEV with radar points and every
+# method; the CPU models' scores are low after one epoch, hence the low threshold + top-k
+"$py" tools/visualize_results.py "$train_cfg" "$(ckpt_of srcf_uav)" --name SRCF-UAV \
+  "${vis_methods[@]}" --data-root "$work/data/" --split test --num "${VIS_NUM:-8}" --spread \
+  --score-thr "${VIS_SCORE_THR:-0.05}" --topk "${VIS_TOPK:-1}" --out-dir "$work/vis"
 
 echo "== main job done in $(( $(date +%s) - start )) s (after install); outputs in $work"

@@ -181,7 +181,9 @@ def draw_uav_sample(img: Optional[np.ndarray],
                     methods: Optional[Dict[str, object]] = None,
                     method_colors: Optional[Dict[str, tuple]] = None,
                     style: Optional[dict] = None,
-                    v_r_dim: Optional[int] = 4) -> Tuple[Optional[np.ndarray], np.ndarray]:
+                    v_r_dim: Optional[int] = 4,
+                    image_methods: Optional[Sequence[str]] = None
+                    ) -> Tuple[Optional[np.ndarray], np.ndarray]:
     """Draw the key image with projected boxes and the BEV.
 
     Args:
@@ -194,6 +196,9 @@ def draw_uav_sample(img: Optional[np.ndarray],
             both panels, with a legend in the BEV (the Fig. 6 comparison).
         style: overrides of ``DEFAULT_STYLE``.
         v_r_dim: channel of the radial velocity in ``radar_points`` (colouring).
+        image_methods: the names of ``methods`` also drawn on the image (None: all of
+            them; the BEV always has every method), e.g. only the main method on the key
+            image of a Fig. 5 / Fig. 6 figure.
 
     Returns:
         (image (H, W, 3) uint8 RGB or None, bev (H_bev, W_bev, 3) uint8 RGB).
@@ -202,15 +207,19 @@ def draw_uav_sample(img: Optional[np.ndarray],
     layers = [('GT', gt_boxes, GT_COLOR)] if gt_boxes is not None else []
     if pred_boxes is not None:
         layers.append(('pred', pred_boxes, PRED_COLOR))
+    on_image = {name for name, _, _ in layers}
     for k, (name, boxes) in enumerate((methods or {}).items()):
         color = (method_colors or {}).get(name, METHOD_COLORS[k % len(METHOD_COLORS)])
         layers.append((name, boxes, tuple(color)))
+        if image_methods is None or name in image_methods:
+            on_image.add(name)
     out_img = None
     if img is not None:
         out_img = np.ascontiguousarray(np.asarray(img, np.uint8)[..., :3]).copy()
         if lidar2img is not None:
-            for _, boxes, color in layers:
-                draw_boxes_on_image(out_img, lidar2img, boxes, color, st)
+            for name, boxes, color in layers:
+                if name in on_image:
+                    draw_boxes_on_image(out_img, lidar2img, boxes, color, st)
     bev = BEVCanvas(bev_range, bev_resolution, st)
     bev.points(_to_numpy(radar_points), v_r_dim)
     for _, boxes, color in layers:
