@@ -36,13 +36,20 @@ from the radar points near the drone. Steps (numbers: the converter config's
    ``refine_iterations`` times.
 4. **Doppler cross-check**: the associated ``v_r`` against ``dr/dt`` of the RTK track at
    the estimate (the log's velocity projected on the line of sight), wrapped to the
-   radar's unambiguous interval when ``doppler_v_max_mps`` is set, else only sweeps with
-   ``|dr/dt| <= doppler_check_max_mps``; the fraction agreeing within ``doppler_tol_mps``
-   below ``min_doppler_agreement`` -> ``doppler_mismatch``.
+   radar's unambiguous interval ``[-doppler_v_max_mps, doppler_v_max_mps)`` when that is
+   set (every sweep is then checked), else only sweeps with
+   ``|dr/dt| <= doppler_check_max_mps`` (faster ones may alias); the fraction agreeing
+   within ``doppler_tol_mps`` below ``min_doppler_agreement`` -> ``doppler_mismatch``.
+   Fewer than ``min_doppler_checked`` checked sweeps: the offset is not cross-checked.
+   With ``require_doppler_check`` that is the refusal ``doppler_unchecked``; otherwise the
+   result stays ``ok`` with the warning ``doppler_unchecked`` (``ClockAlignResult.warnings``;
+   the converter reports and counts it) and its confidence times
+   ``doppler_unchecked_confidence_factor``.
 
 The result (:class:`ClockAlignResult`) carries the status, a reason, the offset, a
 standard error ``offset_std_s`` (range residual over the root sum of squared range rates)
-and a confidence in [0, 1]: ``(1 - peak_ratio) * doppler_agreement``.
+and a confidence in [0, 1]: ``(1 - peak_ratio) * doppler_agreement`` (Doppler checked) or
+``(1 - peak_ratio) * doppler_unchecked_confidence_factor`` (not checked).
 """
 import math
 from dataclasses import asdict, dataclass, field
@@ -51,17 +58,22 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .uav_converter import NS, grid_axes, log_to_track, reference_ns
+
 STATUS_OK = 'ok'
 REFUSALS = ('no_radar_returns', 'no_log_overlap', 'hovering', 'too_little_motion',
             'no_returns_near_track', 'at_search_edge', 'ambiguous_peak', 'too_few_associated',
-            'doppler_mismatch')
+            'doppler_mismatch', 'doppler_unchecked')
+# warnings of an ``ok`` result (ClockAlignResult.warnings start with one of these)
+WARNINGS = ('doppler_unchecked',)
 CONFIG_KEYS = ('enabled', 'search_s', 'coarse_step_s', 'fine_step_s', 'refine_halfwidth_s',
                'refine_iterations', 'range_sigma_m', 'gate_m', 'gate_angle_deg',
                'assoc_range_gate_m', 'min_point_range_m', 'max_range_bias_m', 'huber_m',
                'min_overlap', 'min_range_std_m', 'min_range_rate_mps', 'min_motion_s',
                'min_associated_s', 'peak_exclusion_s', 'max_peak_ratio', 'doppler_v_max_mps',
                'doppler_check_max_mps', 'doppler_tol_mps', 'min_doppler_agreement',
-               'max_chunk_elements')
+               'min_doppler_checked', 'require_doppler_check',
+               'doppler_unchecked_confidence_factor', 'max_chunk_elements')
 MAD_TO_SIGMA = 1.4826          # Gaussian sigma per median absolute deviation (a constant)
 KERNEL_SUPPORT_SIGMAS = 3.0    # the range kernel is negligible (< 1.2 %) beyond this
 
@@ -70,13 +82,15 @@ KERNEL_SUPPORT_SIGMAS = 3.0    # the range kernel is negligible (< 1.2 %) beyond
 class ClockAlignResult:
     """``status`` is ``'ok'`` or one of ``REFUSALS``; ``reason`` says why in words.
     ``offset_s`` (log clock - sensor clock) is None unless ``ok``; ``metrics`` holds the
-    evidence (sweeps, points, motion, peak, residual, Doppler)."""
+    evidence (sweeps, points, motion, peak, residual, Doppler); ``warnings`` (of an ``ok``
+    result) each start with one of ``WARNINGS`` and a colon."""
     status: str
     reason: str
     offset_s: Optional[float] = None
     offset_std_s: Optional[float] = None
     confidence: float = 0.0
     metrics: Dict = field(default_factory=dict)
+    warnings: List[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -103,9 +117,13 @@ def check_config(cfg: dict, source: str = 'config clock_align'):
     if missing:
         raise KeyError(f'{source}: missing fields {missing}')
     for k in ('search_s', 'coarse_step_s', 'fine_step_s', 'refine_halfwidth_s',
-              'range_sigma_m', 'huber_m'):
+              'range_sigma_m', 'huber_m', 'min_doppler_checked'):
         if not cfg[k] > 0:
             raise ValueError(f'{source}: field {k}: must be positive, got {cfg[k]}')
+    f = cfg['doppler_unchecked_confidence_factor']
+    if not 0.0 <= f <= 1.0:
+        raise ValueError(f'{source}: field doppler_unchecked_confidence_factor: must be in '
+                         f'[0, 1], got {f}')
 
 
 def _huber(x, delta):
@@ -293,30 +311,48 @@ def estimate_clock_offset(sweep_t: np.ndarray, sweeps: Sequence[np.ndarray],
     d = v_meas[v] - rdot
     vmax = cfg['doppler_v_max_mps']
     if vmax:
-        d = (d + vmax) % (2 * vmax) - vmax
+        d = (d + vmax) % (2 * vmax) - vmax       # to the unambiguous [-vmax, vmax)
         checked = np.ones(len(d), bool)
     else:
         checked = np.abs(rdot) <= cfg['doppler_check_max_mps']
     m['doppler_checked'] = int(checked.sum())
-    if checked.any():
+    m['doppler_wrapped'] = bool(vmax)
+    offset_std = m.pop('offset_std_s')
+    warnings = []
+    if m['doppler_checked'] >= cfg['min_doppler_checked']:
         dc = d[checked]
-        m['doppler_agreement'] = float(np.mean(np.abs(dc) <= cfg['doppler_tol_mps']))
+        agree = float(np.mean(np.abs(dc) <= cfg['doppler_tol_mps']))
+        m['doppler_agreement'] = agree
         m['doppler_mad_mps'] = float(MAD_TO_SIGMA * np.median(np.abs(dc)))
+        confidence = (1.0 - m['peak_ratio']) * agree
+        if agree < cfg['min_doppler_agreement']:
+            res = refuse('doppler_mismatch', f'only {agree:.0%} of {m["doppler_checked"]} '
+                                             f'checked sweeps have v_r within '
+                                             f'{cfg["doppler_tol_mps"]} m/s of the RTK range '
+                                             f'rate at offset {tau:+.4f} s')
+            res.metrics['rejected_offset_s'] = float(tau)
+            return res
     else:
         m['doppler_agreement'] = float('nan')
         m['doppler_mad_mps'] = float('nan')
-    agree = m['doppler_agreement']
-    offset_std = m.pop('offset_std_s')
-    confidence = (1.0 - m['peak_ratio']) * (agree if np.isfinite(agree) else 1.0)
-    if np.isfinite(agree) and agree < cfg['min_doppler_agreement']:
-        res = refuse('doppler_mismatch', f'only {agree:.0%} of {m["doppler_checked"]} checked '
-                                         f'sweeps have v_r within {cfg["doppler_tol_mps"]} m/s '
-                                         f'of the RTK range rate at offset {tau:+.4f} s')
-        res.metrics['rejected_offset_s'] = float(tau)
-        return res
+        why = (f'{m["doppler_checked"]} of {len(d)} associated sweeps checkable (need '
+               f'{cfg["min_doppler_checked"]}): ' + (
+                   'doppler_v_max_mps is unknown and the others have |range rate| > '
+                   f'doppler_check_max_mps = {cfg["doppler_check_max_mps"]} m/s'
+                   if not vmax else 'too few associated sweeps with a log pose'))
+        if cfg['require_doppler_check']:
+            res = refuse('doppler_unchecked', f'the offset {tau:+.4f} s cannot be '
+                                              f'cross-checked with Doppler: {why} '
+                                              f'(require_doppler_check)')
+            res.metrics['rejected_offset_s'] = float(tau)
+            return res
+        factor = float(cfg['doppler_unchecked_confidence_factor'])
+        confidence = (1.0 - m['peak_ratio']) * factor
+        warnings.append(f'doppler_unchecked: offset not cross-checked with Doppler: {why}; '
+                        f'confidence x {factor}')
     return ClockAlignResult(STATUS_OK, f'offset {tau:+.4f} s from {m["n_associated"]} '
                                        f'associated sweeps', float(tau), float(offset_std),
-                            float(confidence), m)
+                            float(confidence), m, warnings)
 
 
 def _associate(pts: _Points, track, sweep_t, tau, origin, cfg, max_gap_s, eps_s):
@@ -389,9 +425,7 @@ def align_recording(rec, log, frame, conv_cfg, north: np.ndarray, east: np.ndarr
     reference second (ns). Unreadable sweeps are skipped and counted
     (``metrics['unreadable_sweeps']``, first error in ``metrics['unreadable_example']``)."""
     from .recording import RecordingError, read_radar_file, transform_points
-    from .uav_converter import log_to_track
     ca = dict(conv_cfg['clock_align'])
-    NS = 1_000_000_000
     stamps = rec.radar_stamps() if radar_stamps is None else radar_stamps
     r2p = np.asarray(rec.calib.radar2platform, np.float64)
     sweeps: List[np.ndarray] = []
@@ -430,16 +464,11 @@ def estimate_recording_offset(path, conv_cfg=None) -> ClockAlignResult:
     log = read_flight_log(rec.flight_log_path)
     c = rec.calib
     frame = PlatformFrame(c.origin_lat, c.origin_lon, c.origin_alt)
-    if cfg['grid_correction']:
-        north, east = frame.true_axes_in_grid(cfg['grid_probe_m'])
-    else:
-        north, east = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+    north, east = grid_axes(frame, cfg)
     stamps = rec.radar_stamps()
-    cam = rec.camera_stamps()
-    first = int(cam[0]) if len(cam) else (int(stamps[0]) if len(stamps) else 0)
-    ref_ns = (first // 1_000_000_000) * 1_000_000_000
+    ref_ns = reference_ns(rec.camera_stamps(), stamps)
     return align_recording(rec, log, frame, cfg, north, east, ref_ns, stamps)
 
 
-__all__ = ['STATUS_OK', 'REFUSALS', 'CONFIG_KEYS', 'ClockAlignResult', 'check_config',
+__all__ = ['STATUS_OK', 'REFUSALS', 'WARNINGS', 'CONFIG_KEYS', 'ClockAlignResult', 'check_config',
            'estimate_clock_offset', 'align_recording', 'estimate_recording_offset']

@@ -34,7 +34,6 @@ less than one row period, which the recording's clock offset (meta.json) absorbs
 """
 import csv
 import io
-import math
 import re
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -55,14 +54,39 @@ UNIT_FACTORS = {
 }
 EPOCH_UNIT = 'epoch'          # FlightReader's ``CUSTOM.updateTime [epoch]``: ms since 1970
 MS_PER_S = 1000.0             # unit conversion, not a knob
+US_PER_S = 1_000_000          # microseconds per second (datetime resolution)
 _HEADER_RE = re.compile(r'^\s*([^()\[\]]+?)\s*(?:[(\[]\s*([^)\]]*?)\s*[)\]])?\s*$')
 _SEP_LINE_RE = re.compile(r'^\s*"?sep=(.)"?\s*$')
-_RFC3339_RE = re.compile(r'^(\d{4})-(\d{2})-(\d{2})[Tt ](\d{2}):(\d{2}):(\d{2})(\.\d+)?'
-                         r'\s*(Z|z|[+-]\d{2}:?\d{2})?$')
 _SEPARATORS = (',', ';', '\t')
 LAYOUTS = ('airdata', 'dji-log-parser', 'flightreader')
 _LOG_ARRAYS = ('t', 'lat', 'lon', 'alt', 'vel_ned', 'heading_deg', 'pitch_deg', 'roll_deg',
                'gps_level')
+
+# FlightLog.issues reasons that count rows kept (reordered or flagged), not dropped:
+# ``unordered_time`` rows sorted; ``no_gps_level`` rows with a blank GPS-level cell, read as
+# level 0 (below any ``min_gps_level``, so the converter's pose filter ignores them);
+# ``rtk_osd_altitude_mismatch`` rows with both an RTK and an OSD altitude when the two
+# disagree (see RTK_OSD_ALT_TOLERANCE_M). Every other reason counts dropped rows.
+KEPT_ROW_ISSUES = ('unordered_time', 'no_gps_level', 'rtk_osd_altitude_mismatch')
+NO_GPS_LEVEL = 0              # the level of a row whose GPS-level cell is blank
+# FlightReader RTK columns: ``RTK.aircraftHeight`` and ``OSD.altitude`` are both taken as
+# metres above sea level in the datum of calib.json's origin alt (the RTK height is used
+# where valid). On the rows with both, a median |RTK - OSD| above this (m) means they are
+# not (e.g. an ellipsoidal RTK height against an MSL home altitude: the geoid undulation is
+# tens of metres; barometric OSD drift stays within a few metres), so the issue
+# ``rtk_osd_altitude_mismatch`` and a warning with the median difference are recorded.
+RTK_OSD_ALT_TOLERANCE_M = 5.0
+
+# Writer filler: values of export columns that the readers (and the converter) do not use,
+# written only so that the files look like real exports.
+FILL_SATELLITES = 20              # Airdata ``satellites`` / OSD.gpsNum
+FILL_VOLTAGE_V = '15.4'           # Airdata ``voltage(v)``
+FILL_RC_STICK = 1024              # Airdata ``rc_*`` sticks at neutral
+FILL_BATTERY_PERCENT = 80         # Airdata ``battery_percent`` / BATTERY.chargeLevel
+FILL_ZERO = '0.0'                 # Airdata sonar / ground elevation / gimbal pitch, vpsHeight
+FILL_AIRDATA_FLYC_STATE = 'P-GPS'
+FILL_OSD_FLYC_STATE = 'GPSAtti'   # dji-log-parser OSD.flycState
+FILL_DRONE_TYPE = 'Mavic3Enterprise'   # dji-log-parser OSD.droneType
 
 
 @dataclass
@@ -72,9 +96,11 @@ class FlightLog:
     Arrays are (N,) unless noted: ``t`` UTC seconds (float64, drone clock); ``lat``, ``lon``
     degrees; ``alt`` metres above sea level; ``vel_ned`` (N, 3) m/s; ``heading_deg`` 0-360
     clockwise from north; ``pitch_deg``, ``roll_deg``; ``gps_level`` int 0-5.
-    ``issues`` counts rows the reader dropped or reordered, by reason; ``sources`` counts
-    the rows by position source (``rtk`` / ``osd``; only for layouts with RTK columns);
-    ``columns`` names the header each field was read from.
+    ``issues`` counts rows the reader dropped, reordered or flagged, by reason (the kept
+    ones: :data:`KEPT_ROW_ISSUES`); ``warnings`` says in words what a count cannot (each
+    starts with its reason); ``sources`` counts the rows by position source (``rtk`` /
+    ``osd``; only for layouts with RTK columns); ``columns`` names the header each field
+    was read from.
     """
     t: np.ndarray
     lat: np.ndarray
@@ -90,6 +116,7 @@ class FlightLog:
     issues: Dict[str, int] = field(default_factory=dict)
     sources: Dict[str, int] = field(default_factory=dict)
     columns: Dict[str, str] = field(default_factory=dict)
+    warnings: List[str] = field(default_factory=list)
 
     def __len__(self):
         return len(self.t)
@@ -104,7 +131,8 @@ class FlightLog:
     def select(self, mask: np.ndarray) -> 'FlightLog':
         kw = {k: getattr(self, k)[mask] for k in _LOG_ARRAYS}
         return FlightLog(layout=self.layout, path=self.path, issues=dict(self.issues),
-                         sources=dict(self.sources), columns=dict(self.columns), **kw)
+                         sources=dict(self.sources), columns=dict(self.columns),
+                         warnings=list(self.warnings), **kw)
 
 
 def parse_header(name: str):
@@ -221,15 +249,35 @@ def _read_table(path) -> _Table:
     return _Table(path, header, rows, line_no, sep, sep != ',', cols)
 
 
-def _start_plus_elapsed(secs: np.ndarray, elapsed: np.ndarray, path, column: str):
-    """(N,) UTC seconds from whole-second stamps ``secs`` and elapsed seconds: the lower
-    bound of the log start (module docstring) plus the elapsed time; NaN where the
-    elapsed cell is empty (such rows are dropped and counted by ``clean_log``)."""
-    if not np.isfinite(elapsed).any():
+def _start_plus_elapsed(secs: np.ndarray, elapsed: np.ndarray, path, column: str,
+                        use: Optional[np.ndarray] = None):
+    """(N,) UTC seconds from whole-second stamps ``secs`` (N,) and elapsed seconds (N,):
+    the lower bound of the log start (module docstring) over the rows ``use`` ((N,) bool,
+    default all) plus the elapsed time; NaN where the elapsed cell is empty (such rows are
+    dropped and counted by ``clean_log``)."""
+    if use is None:
+        use = np.ones(len(elapsed), bool)
+    if not np.isfinite(elapsed[use]).any():
         raise RecordingError(path, column, 'no row has a time: the column is empty')
     # one empty cell must not poison the log start of every row
-    start = np.nanmax(secs - elapsed)
+    start = np.nanmax((secs - elapsed)[use])
     return start + elapsed
+
+
+def _whole_second(t: float) -> int:
+    """The UTC second of ``t`` at the logs' millisecond resolution (so that a stamp and the
+    millisecond columns written from the same ``t`` agree)."""
+    return int(round(t * MS_PER_S)) // int(MS_PER_S)
+
+
+def _gps_level(tab: _Table, entry, issues: Dict[str, int]) -> np.ndarray:
+    """(R,) int GPS levels; a blank cell is :data:`NO_GPS_LEVEL`, counted as
+    ``no_gps_level`` in ``issues``."""
+    v = tab.num(entry, si=False)
+    blank = ~np.isfinite(v)
+    if blank.any():
+        issues['no_gps_level'] = issues.get('no_gps_level', 0) + int(blank.sum())
+    return np.where(blank, NO_GPS_LEVEL, v).astype(int)
 
 
 # ----------------------------------------------------------------------------- Airdata
@@ -289,19 +337,20 @@ def write_airdata_csv(path, log: FlightLog, units: str = 'imperial',
     w.writerow(cols)
     for i in range(len(log)):
         ms = int(round((log.t[i] - t0) * MS_PER_S))
-        stamp = datetime.fromtimestamp(math.floor(log.t[i] + 1e-9), tz=timezone.utc)
+        stamp = datetime.fromtimestamp(_whole_second(log.t[i]), tz=timezone.utc)
         h = log.alt[i] - takeoff_alt
         row = [ms, stamp.strftime('%Y-%m-%d %H:%M:%S'), f'{log.lat[i]:.10f}',
-               f'{log.lon[i]:.10f}', f'{h * f_len:.4f}', f'{h * f_len:.4f}', '0.0',
-               f'{log.alt[i] * f_len:.4f}', '0.0', f'{speed[i] * f_spd:.4f}',
-               f'{dist[i] * f_len:.4f}', 20, int(log.gps_level[i]), '15.4',
-               f'{max_alt[i] * f_len:.4f}', f'{max_alt[i] * f_len:.4f}',
+               f'{log.lon[i]:.10f}', f'{h * f_len:.4f}', f'{h * f_len:.4f}', FILL_ZERO,
+               f'{log.alt[i] * f_len:.4f}', FILL_ZERO, f'{speed[i] * f_spd:.4f}',
+               f'{dist[i] * f_len:.4f}', FILL_SATELLITES, int(log.gps_level[i]),
+               FILL_VOLTAGE_V, f'{max_alt[i] * f_len:.4f}', f'{max_alt[i] * f_len:.4f}',
                f'{max_spd[i] * f_spd:.4f}', f'{np.max(dist[:i + 1]) * f_len:.4f}',
                f'{log.vel_ned[i, 0] * f_spd:.4f}', f'{log.vel_ned[i, 1] * f_spd:.4f}',
                f'{log.vel_ned[i, 2] * f_spd:.4f}', f'{log.heading_deg[i] % 360.0:.4f}',
-               f'{log.pitch_deg[i]:.4f}', f'{log.roll_deg[i]:.4f}', 0, 0, 1024, 1024, 1024,
-               1024, f'{log.heading_deg[i] % 360.0:.1f}', '0.0', 80,
-               f'{h * f_len:.4f}', f'{max_alt[i] * f_len:.4f}', 'P-GPS', '']
+               f'{log.pitch_deg[i]:.4f}', f'{log.roll_deg[i]:.4f}', 0, 0,
+               *([FILL_RC_STICK] * 4), f'{log.heading_deg[i] % 360.0:.1f}', FILL_ZERO,
+               FILL_BATTERY_PERCENT, f'{h * f_len:.4f}', f'{max_alt[i] * f_len:.4f}',
+               FILL_AIRDATA_FLYC_STATE, '']
         w.writerow(row)
     Path(path).write_text(buf.getvalue())
 
@@ -334,6 +383,7 @@ def read_airdata_csv(path) -> FlightLog:
     elapsed = tab.num(ms_entry)          # the ms column -> seconds by its unit factor
     t = _start_plus_elapsed(_whole_seconds(tab, c['datetime']), elapsed, tab.path,
                             ms_entry[2].strip())
+    issues: Dict[str, int] = {}
     log = FlightLog(
         t=t, lat=tab.num(c['latitude'], si=False), lon=tab.num(c['longitude'], si=False),
         alt=tab.num(c['altitude_above_seaLevel']),
@@ -341,7 +391,7 @@ def read_airdata_csv(path) -> FlightLog:
                           tab.num(c['zSpeed'])], axis=1),
         heading_deg=tab.num(c['compass_heading']) % 360.0, pitch_deg=tab.num(c['pitch']),
         roll_deg=tab.num(c['roll']),
-        gps_level=np.nan_to_num(tab.num(c['gpslevel'], si=False)).astype(int),
+        gps_level=_gps_level(tab, c['gpslevel'], issues), issues=issues,
         layout='airdata', path=str(tab.path),
         columns=_columns_used(t=ms_entry, lat=c['latitude'], lon=c['longitude'],
                               alt=c['altitude_above_seaLevel'], vel_n=c['xSpeed'],
@@ -351,31 +401,24 @@ def read_airdata_csv(path) -> FlightLog:
 
 # ----------------------------------------------------------------------------- OSD layouts
 def _rfc3339(tab: _Table, entry) -> Tuple[np.ndarray, bool]:
-    """(R,) UTC seconds of RFC 3339 stamps (no zone = UTC) and whether any carries a
-    non-zero fraction of a second."""
+    """(R,) UTC seconds of RFC 3339 stamps (``datetime.fromisoformat``: ``Z`` or a
+    ``+hh:mm`` offset, a fraction up to microseconds; no zone = UTC) and whether any
+    carries a non-zero fraction of a second."""
     out = np.empty(len(tab.rows), np.float64)
     frac_any = False
     for i, s in enumerate(tab.strings(entry)):
-        m = _RFC3339_RE.match(s)
-        if not m:
-            raise RecordingError(tab.path, entry[2].strip(),
-                                 f'row {tab.lines[i]}: cannot parse {s!r} (want RFC 3339, '
-                                 f'e.g. 2024-06-01T07:00:00.100Z)')
-        y, mo, d, hh, mm, ss = (int(v) for v in m.groups()[:6])
-        frac = float(m.group(7)) if m.group(7) else 0.0
-        zone = m.group(8)
-        shift = 0.0
-        if zone and zone not in ('Z', 'z'):
-            sign = 1.0 if zone[0] == '+' else -1.0
-            z = zone[1:].replace(':', '')
-            shift = sign * (int(z[:2]) * 3600 + int(z[2:]) * 60)
         try:
-            base = datetime(y, mo, d, hh, mm, ss, tzinfo=timezone.utc).timestamp()
+            # RFC 3339 allows lower-case t / z, fromisoformat does not
+            d = datetime.fromisoformat(s.upper())
         except ValueError as e:
             raise RecordingError(tab.path, entry[2].strip(),
-                                 f'row {tab.lines[i]}: {s!r}: {e}') from None
-        out[i] = base + frac - shift
-        frac_any = frac_any or frac != 0.0
+                                 f'row {tab.lines[i]}: cannot parse {s!r} (want RFC 3339, '
+                                 f'e.g. 2024-06-01T07:00:00.100Z): {e}') from None
+        if d.tzinfo is None:
+            d = d.replace(tzinfo=timezone.utc)
+        # whole seconds as an integer, then the fraction: no float rounding of the second
+        out[i] = int(d.replace(microsecond=0).timestamp()) + d.microsecond / US_PER_S
+        frac_any = frac_any or d.microsecond != 0
     return out, frac_any
 
 
@@ -410,13 +453,14 @@ def _osd_log(tab: _Table, t: np.ndarray, layout: str, time_entry, lat=None, lon=
         cols.update(lat=c['OSD.latitude'], lon=c['OSD.longitude'])
     yaw_unit = (yaw[1] or '').strip()
     yaw_deg = tab.num((yaw[0], None, yaw[2]) if yaw_unit == '360' else yaw)
+    issues: Dict[str, int] = {}
     log = FlightLog(
         t=t, lat=lat, lon=lon, alt=alt,
         vel_ned=np.stack([tab.num(c['OSD.xSpeed']), tab.num(c['OSD.ySpeed']),
                           tab.num(c['OSD.zSpeed'])], axis=1),
         heading_deg=yaw_deg % 360.0, pitch_deg=tab.num(c['OSD.pitch']),
         roll_deg=tab.num(c['OSD.roll']),
-        gps_level=np.nan_to_num(tab.num(c['OSD.gpsLevel'], si=False)).astype(int),
+        gps_level=_gps_level(tab, c['OSD.gpsLevel'], issues), issues=issues,
         layout=layout, path=str(tab.path))
     cols.update(t=time_entry, vel_n=c['OSD.xSpeed'], heading=yaw, gps_level=c['OSD.gpsLevel'])
     cols.update(extra_cols or {})
@@ -433,16 +477,40 @@ def read_dji_log_parser_csv(path) -> FlightLog:
     dt = tab.col('CUSTOM.dateTime')
     t, has_frac = _rfc3339(tab, dt)
     time_entry = dt
+    stalled = np.zeros(len(t), bool)
     if not has_frac:
         fly = tab.col('OSD.flyTime')
         if fly is not None:
-            t = _start_plus_elapsed(t, tab.num(fly), tab.path, fly[2].strip())
+            elapsed = tab.num(fly)
+            stalled = _stalled_fly_time(t, elapsed)
+            t = _start_plus_elapsed(t, elapsed, tab.path, fly[2].strip(), use=~stalled)
             time_entry = fly
         elif len(t) > 1 and np.any(np.diff(t) == 0):
             raise RecordingError(tab.path, dt[2].strip(),
                                  'stamps have 1 s resolution and several rows share a second, '
                                  'but there is no OSD.flyTime column for sub-second time')
-    return clean_log(_osd_log(tab, t, 'dji-log-parser', time_entry))
+    log = _osd_log(tab, t, 'dji-log-parser', time_entry)
+    if stalled.any():
+        log = log.select(~stalled)
+        log.issues['stalled_fly_time'] = int(stalled.sum())
+    return clean_log(log)
+
+
+def _stalled_fly_time(secs: np.ndarray, fly: np.ndarray) -> np.ndarray:
+    """(R,) bool: rows whose ``OSD.flyTime`` (R,) repeats the previous row's while the
+    whole-second stamp ``secs`` (R,) has moved on since that value first appeared (the
+    counter stops on the ground, before take-off and after landing). Their sub-second
+    time is unknown: they are dropped (``stalled_fly_time``) and left out of the log-start
+    bound. A repeat within the same second is an ordinary duplicate row
+    (``duplicate_time``, by ``clean_log``)."""
+    out = np.zeros(len(fly), bool)
+    first = 0                                  # the row where the current value appeared
+    for i in range(1, len(fly)):
+        if np.isfinite(fly[i]) and fly[i] == fly[i - 1]:
+            out[i] = secs[i] > secs[first]
+        else:
+            first = i
+    return out
 
 
 def _rtk_valid(lat, lon, alt) -> np.ndarray:
@@ -473,15 +541,39 @@ def read_flightreader_csv(path) -> FlightLog:
     sources = {}
     r_lat, r_lon = tab.col('RTK.aircraftLatitude'), tab.col('RTK.aircraftLongitude')
     r_alt = tab.col('RTK.aircraftHeight')
+    mismatch = None
     if r_lat is not None and r_lon is not None and r_alt is not None:
         a, b, h = tab.num(r_lat, si=False), tab.num(r_lon, si=False), tab.num(r_alt)
         ok = _rtk_valid(a, b, h)
+        mismatch = _rtk_osd_altitude_check(h, alt, ok, tab.path, r_alt, cols['alt'])
         lat, lon, alt = np.where(ok, a, lat), np.where(ok, b, lon), np.where(ok, h, alt)
         sources = {'rtk': int(ok.sum()), 'osd': int((~ok).sum())}
         cols.update(rtk_lat=r_lat, rtk_lon=r_lon, rtk_alt=r_alt)
     log = _osd_log(tab, t, 'flightreader', epoch, lat, lon, alt, cols)
     log.sources = sources
+    if mismatch is not None:
+        log.issues['rtk_osd_altitude_mismatch'], text = mismatch
+        log.warnings.append(text)
     return clean_log(log)
+
+
+def _rtk_osd_altitude_check(rtk_alt: np.ndarray, osd_alt: np.ndarray, rtk_ok: np.ndarray,
+                            path, rtk_entry, osd_entry) -> Optional[Tuple[int, str]]:
+    """On the rows where both the RTK height and the OSD altitude (R,) are valid, the
+    median of RTK - OSD; beyond :data:`RTK_OSD_ALT_TOLERANCE_M` returns ``(rows compared,
+    warning)``, else None."""
+    both = rtk_ok & np.isfinite(osd_alt)
+    if not both.any():
+        return None
+    med = float(np.median(rtk_alt[both] - osd_alt[both]))
+    if abs(med) <= RTK_OSD_ALT_TOLERANCE_M:
+        return None
+    return int(both.sum()), (
+        f'rtk_osd_altitude_mismatch: {path}: median {rtk_entry[2].strip()} - '
+        f'{osd_entry[2].strip()} = {med:+.2f} m over {int(both.sum())} rows with both '
+        f'(tolerance {RTK_OSD_ALT_TOLERANCE_M} m): the two are probably in different '
+        'datums (ellipsoid vs sea level) or the barometer drifted; the RTK height is used '
+        'where valid, the OSD altitude elsewhere, so positions jump between them')
 
 
 # ----------------------------------------------------------------------------- writers
@@ -512,14 +604,15 @@ def write_dji_log_parser_csv(path, log: FlightLog, subsecond: bool = True,
     w.writerow(cols)
     for i in range(len(log)):
         stamp = (_iso_ms(log.t[i]) if subsecond else datetime.fromtimestamp(
-            math.floor(log.t[i] + 1e-9), tz=timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'))
+            _whole_second(log.t[i]), tz=timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'))
         w.writerow([stamp, f'{log.t[i] - t0:.3f}', f'{log.lat[i]:.10f}', f'{log.lon[i]:.10f}',
-                    f'{h[i]:.4f}', f'{h_max[i]:.4f}', '0.0', f'{log.alt[i]:.4f}',
+                    f'{h[i]:.4f}', f'{h_max[i]:.4f}', FILL_ZERO, f'{log.alt[i]:.4f}',
                     f'{log.vel_ned[i, 0]:.4f}', f'{log.vel_ned[i, 1]:.4f}',
                     f'{log.vel_ned[i, 2]:.4f}', f'{log.pitch_deg[i]:.4f}',
-                    f'{log.roll_deg[i]:.4f}', f'{yaw[i]:.4f}', 'GPSAtti', 20,
-                    int(log.gps_level[i]), 'Mavic3Enterprise', f'{log.lat[0]:.10f}',
-                    f'{log.lon[0]:.10f}', f'{home:.4f}', 80])
+                    f'{log.roll_deg[i]:.4f}', f'{yaw[i]:.4f}', FILL_OSD_FLYC_STATE,
+                    FILL_SATELLITES, int(log.gps_level[i]), FILL_DRONE_TYPE,
+                    f'{log.lat[0]:.10f}', f'{log.lon[0]:.10f}', f'{home:.4f}',
+                    FILL_BATTERY_PERCENT])
     Path(path).write_text(buf.getvalue())
 
 
@@ -564,7 +657,8 @@ def write_flightreader_csv(path, log: FlightLog, units: str = 'imperial', sep: s
                f'{hspeed[i] * f_spd:.4f}', f'{log.vel_ned[i, 0] * f_spd:.4f}',
                f'{log.vel_ned[i, 1] * f_spd:.4f}', f'{log.vel_ned[i, 2] * f_spd:.4f}',
                f'{log.pitch_deg[i]:.4f}', f'{log.roll_deg[i]:.4f}', f'{yaw180[i]:.4f}',
-               f'{yaw360[i]:.4f}', 20, int(log.gps_level[i]), f'{home * f_len:.4f}', ms]
+               f'{yaw360[i]:.4f}', FILL_SATELLITES, int(log.gps_level[i]),
+               f'{home * f_len:.4f}', ms]
         if rtk is not None:
             row += ['' if not np.isfinite(v) else f'{v:.{p}f}'
                     for v, p in zip(rtk[i], (10, 10, 4))]

@@ -10,7 +10,8 @@
   ``point_step``; points are rotated from the bag's axes (ROS: x forward, y left, z up) into
   the recording's TI radar frame (x right, y boresight, z up) and written as float32
   ``(N, 6)`` rows ``(x, y, z, v_r, snr, noise)``. Columns the bag does not carry take the
-  config's ``fill_values`` (the recording format rejects non-finite values);
+  config's ``fill_values`` (the recording format rejects non-finite values); a vector
+  field (``count > 1``) is read as its first element, counted per field in the summary;
 * images: ``sensor_msgs/msg/CompressedImage`` JPEG bytes are validated and written unchanged,
   ``sensor_msgs/msg/Image`` (rgb8/bgr8/rgba8/bgra8/mono8) is decoded with numpy and encoded
   to JPEG;
@@ -20,8 +21,10 @@
 * stamps: the header stamp, or the bag's log time when the header stamp is near the epoch
   (each fallback counted).
 
-Nothing is skipped silently: every unused message is counted under a reason in the summary
-(:data:`SKIP_REASONS`), and input that makes the recording unusable raises
+Nothing is skipped silently: every message of every topic in the bag is written, used
+(camera_info after the first: compared with it) or counted under a reason in the summary
+(:data:`SKIP_REASONS`; topics the config does not import: ``unused_topic``), so per topic
+``messages == written + used + sum(skipped)``; input that makes the recording unusable raises
 :class:`~data_converters.recording.RecordingError` naming the bag, the message and the field.
 
 :func:`write_bag` is the reverse (a recording -> a bag with the drivers' topics and layouts),
@@ -37,12 +40,13 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .recording import (DISTORTION_MODELS, CameraCalib, Calibration, Recording,
+from . import config_utils
+from .recording import (DISTORTION_MODELS, RADAR_DIM, CameraCalib, Calibration, Recording,
                         RecordingError, RecordingMeta, RecordingWriter, read_jpeg, write_json)
+from .uav_converter import NS
 
 DEFAULT_CONFIG = (Path(__file__).resolve().parents[1] / 'configs' / 'converters'
                   / 'ros2_ti_kinect.py')
-NS = 1_000_000_000                 # nanoseconds per second (unit conversion, not a knob)
 IMPORTER = 'srcf-uav ros2_bag'
 
 POINTCLOUD2 = 'sensor_msgs/msg/PointCloud2'
@@ -84,17 +88,7 @@ class _Skip(Exception):
 def load_config(path=None, options: Optional[dict] = None):
     """The importer config (``configs/converters/ros2_ti_kinect.py`` unless ``path``) with
     ``options`` (``{'key': value}``, dotted keys allowed) merged in."""
-    from mmengine.config import Config
-    cfg = Config.fromfile(str(path or DEFAULT_CONFIG))
-    if options:
-        cfg.merge_from_dict(dict(options))
-    return cfg
-
-
-def _cfg(cfg) -> dict:
-    if cfg is None:
-        cfg = load_config()
-    return cfg.to_dict() if hasattr(cfg, 'to_dict') else dict(cfg)
+    return config_utils.load_config(DEFAULT_CONFIG, path, options)
 
 
 def _typestore(cfg: dict):
@@ -157,7 +151,8 @@ def _pointcloud_dtype(msg, names: Dict[str, str]) -> np.dtype:
         if f.datatype not in POINTFIELD_DTYPES:
             raise _Skip('bad_pointcloud', f'PointCloud2.fields[{fname}].datatype',
                         f'unknown datatype {f.datatype}')
-        # a vector field (count > 1) is read as its first element; count 0 as 1
+        # a vector field (count > 1) is read as its first element (counted by the importer:
+        # vector_fields); count 0 as 1
         fmt = np.dtype(endian + POINTFIELD_DTYPES[f.datatype])
         if int(f.offset) < 0 or int(f.offset) + fmt.itemsize > step:
             raise _Skip('bad_pointcloud', f'PointCloud2.fields[{fname}].offset',
@@ -189,6 +184,13 @@ def pointcloud2_fields(msg, cfg: dict) -> Tuple[Dict[str, str], List[str]]:
         else:
             names[col] = hit
     return names, missing
+
+
+def vector_fields(msg, names: Dict[str, str]) -> List[str]:
+    """The PointField names among ``names`` (column -> field name) with ``count > 1``
+    (read as their first element)."""
+    used = set(names.values())
+    return [f.name for f in msg.fields if f.name in used and int(f.count) > 1]
 
 
 def pointcloud2_to_array(msg, names: Dict[str, str]) -> np.ndarray:
@@ -227,7 +229,7 @@ def radar_rows(msg, cfg: dict, rot: np.ndarray) -> Tuple[np.ndarray, List[str], 
     names, missing = pointcloud2_fields(msg, cfg)
     arr = pointcloud2_to_array(msg, names)
     fill = cfg['fill_values']
-    out = np.empty((len(arr), 6), np.float32)
+    out = np.empty((len(arr), RADAR_DIM), np.float32)
     xyz = np.stack([arr['x'], arr['y'], arr['z']], 1).astype(np.float64)
     out[:, :3] = xyz @ rot.T
     out[:, 3] = arr['v_r'] if 'v_r' in names else fill['v_r']
@@ -248,7 +250,7 @@ def make_pointcloud2(ts, points: np.ndarray, stamp_ns: int, fields: Sequence[str
     order, point_step ``4 * len(fields)``) from recording rows ``points`` ``(N, 6)``
     ``(x, y, z, v_r, snr, noise)`` in the TI frame; ``rot`` ``(3, 3)`` maps bag -> TI axes
     (its transpose is applied)."""
-    pts = np.asarray(points, np.float64).reshape(-1, 6)
+    pts = np.asarray(points, np.float64).reshape(-1, RADAR_DIM)
     xyz = pts[:, :3] @ rot        # p_bag = rot.T @ p_ti, row-wise
     cols = {'x': xyz[:, 0], 'y': xyz[:, 1], 'z': xyz[:, 2], 'intensity': pts[:, 4],
             'velocity': pts[:, 3]}
@@ -408,7 +410,9 @@ def _rate_hz(stamps) -> Optional[float]:
 
 
 class _Stats:
-    """Per-topic counts, skip reasons with examples, stamp fallbacks."""
+    """Per-topic counts (``messages`` = ``written`` + ``used`` + the ``skipped`` counts; used:
+    read but not written, e.g. camera_info after the first), skip reasons with examples,
+    stamp fallbacks."""
 
     def __init__(self, max_examples: int):
         self.max_examples = max_examples
@@ -418,7 +422,8 @@ class _Stats:
     def topic(self, name: str, msgtype: str, role: str) -> dict:
         if name not in self.topics:
             self.topics[name] = {'msgtype': msgtype, 'role': role, 'messages': 0,
-                                 'written': 0, 'skipped': {}, 'stamp_fallbacks': 0}
+                                 'written': 0, 'used': 0, 'skipped': {},
+                                 'stamp_fallbacks': 0}
         return self.topics[name]
 
     def skip(self, t: dict, reason: str, where: str, text: str, count: int = 1):
@@ -461,7 +466,8 @@ def _connections(reader, bag: Path, cfg: dict, role: str, required: bool) -> lis
 def _read_camera(reader, bag: Path, cfg: dict, conns: list, stats: _Stats,
                  calib_d: dict, calib_src) -> Tuple[CameraCalib, int]:
     """The camera block from the first camera_info (``(calib, changed)``: how many later
-    ones differ)."""
+    ones differ). The first is counted ``written`` (calib.json), the later ones ``used``
+    (compared with it)."""
     cam, changed, n = None, 0, 0
     # (an empty connection list would make rosbags read every topic)
     for c, _, raw in (reader.messages(connections=conns) if conns else ()):
@@ -479,6 +485,7 @@ def _read_camera(reader, bag: Path, cfg: dict, conns: list, stats: _Stats,
     if conns:
         t = stats.topic(cfg['topics']['camera_info'], CAMERA_INFO, 'camera_info')
         t['messages'], t['written'] = n, int(cam is not None)
+        t['used'] = n - t['written']
     if cam is None:
         if cfg['camera_from_calib_if_missing'] and 'camera' in calib_d:
             return Calibration.from_dict(calib_d, calib_src).camera, 0
@@ -517,7 +524,8 @@ class _Importer:
         self.size, self.img_role, self.stats = size, img_role, stats
         self.rot = axes_matrix(cfg)
         self.seen = {'radar': {}, 'image': {}}
-        self.radar = {'points': 0, 'dropped_nonfinite': 0, 'missing_columns': {}}
+        self.radar = {'points': 0, 'dropped_nonfinite': 0, 'missing_columns': {},
+                      'vector_fields': {}}
         self.jpeg_trimmed = 0
         self.index = defaultdict(int)
 
@@ -557,8 +565,11 @@ class _Importer:
         return sorted(self.seen[kind])
 
     def _radar(self, msg, stamp: int, sample: str):
-        _fields_or_error(msg, self.cfg, self.bag, sample)
+        names, _ = _fields_or_error(msg, self.cfg, self.bag, sample)
         pts, missing, dropped = radar_rows(msg, self.cfg, self.rot)
+        vec = self.radar['vector_fields']
+        for name in vector_fields(msg, names):
+            vec[name] = vec.get(name, 0) + 1
         self.writer.write_radar(stamp, pts)
         self.radar['points'] += len(pts)
         self.radar['dropped_nonfinite'] += dropped
@@ -609,7 +620,7 @@ def import_bag(bag_path, out_dir, cfg=None, calib=None, meta=None, flight_log=No
     fallbacks, radar point counts, ``messages`` read and ``messages_per_s``.
     """
     from .dji_log import read_flight_log
-    cfg = _cfg(cfg)
+    cfg = config_utils.cfg_dict(cfg, DEFAULT_CONFIG)
     bag, out = Path(bag_path), Path(out_dir)
     t_start = time.perf_counter()
     axes_matrix(cfg)
@@ -642,14 +653,7 @@ def import_bag(bag_path, out_dir, cfg=None, calib=None, meta=None, flight_log=No
             names = ' or '.join(repr(cfg['topics'][r]) for r in cfg['image_preference'])
             raise RecordingError(bag, 'topics.image', f'no image messages on {names}; '
                                  f'topics: {sorted({c.topic for c in reader.connections})}')
-        for role in cfg['image_preference']:
-            for c in (_connections(reader, bag, cfg, role, False) if role != img_role else []):
-                t = stats.topic(c.topic, c.msgtype, role)
-                t['messages'] += c.msgcount
-                if c.msgcount:
-                    stats.skip(t, 'unused_topic', c.topic, f'{c.msgcount} messages not read '
-                               f'({cfg["topics"][img_role]!r} is imported: image_preference)',
-                               c.msgcount)
+        _count_unused(reader, bag, cfg, img_role, stats)
         cam, changed = _read_camera(reader, bag, cfg,
                                     _connections(reader, bag, cfg, 'camera_info', False),
                                     stats, calib_d, calib_src)
@@ -684,13 +688,16 @@ def import_bag(bag_path, out_dir, cfg=None, calib=None, meta=None, flight_log=No
         wall = time.perf_counter() - t_start
         n_read = sum(t['messages'] - t['skipped'].get('unused_topic', 0)
                      for t in stats.topics.values())
+        unused = {name: t['skipped']['unused_topic'] for name, t in stats.topics.items()
+                  if t['skipped'].get('unused_topic')}
         summary = {
             'bag': str(bag), 'out_dir': str(out), 'image_topic': cfg['topics'][img_role],
             'topics': stats.topics, 'examples': dict(stats.examples), 'radar': imp.radar,
             'jpeg_zero_padding_trimmed': imp.jpeg_trimmed, 'camera_info_changed': changed,
             'stamp_fallbacks': sum(t['stamp_fallbacks'] for t in stats.topics.values()),
             'skipped': sum(sum(t['skipped'].values()) for t in stats.topics.values()),
-            'messages': n_read, 'wall_s': wall, 'messages_per_s': n_read / max(wall, 1e-9)}
+            'unused_topics': unused, 'messages': n_read, 'wall_s': wall,
+            'messages_per_s': n_read / wall if wall > 0 else float('nan')}
         summary['estimated_meta'] = _write_meta(
             out, meta_d, meta_src, summary,
             {'camera_fps': _rate_hz(imp.stamps('image')), 'radar_hz': _rate_hz(imp.stamps(
@@ -708,6 +715,28 @@ def import_bag(bag_path, out_dir, cfg=None, calib=None, meta=None, flight_log=No
 
 
 _RATES = ('camera_fps', 'radar_hz', 'log_hz')
+
+
+def _count_unused(reader, bag: Path, cfg: dict, img_role: str, stats: _Stats):
+    """Count every connection of the bag that is not imported (the radar, ``img_role``'s
+    image and the camera_info topics are) under ``unused_topic``, per topic: the other
+    image topic of ``image_preference`` and any topic the config does not name."""
+    imported = {cfg['topics'][r] for r in ('radar', img_role, 'camera_info')}
+    roles = {cfg['topics'][r]: r for r in cfg['image_preference']}
+    for c in reader.connections:
+        if c.topic in imported:
+            continue
+        role = roles.get(c.topic, 'unused')
+        if role != 'unused':
+            _connections(reader, bag, cfg, role, False)       # checks the message type
+            why = f'{cfg["topics"][img_role]!r} is imported: image_preference'
+        else:
+            why = 'not a topic of the importer config (topics)'
+        t = stats.topic(c.topic, c.msgtype, role)
+        t['messages'] += c.msgcount
+        if c.msgcount:
+            stats.skip(t, 'unused_topic', c.topic, f'{c.msgcount} {c.msgtype} messages not '
+                       f'read ({why})', c.msgcount)
 
 
 def _write_meta(out: Path, meta_d: dict, meta_src, summary: dict,
@@ -742,13 +771,19 @@ def format_summary(summary: dict) -> str:
              f'{summary["wall_s"]:.2f} s ({summary["messages_per_s"]:.0f} messages/s)']
     for name, t in summary['topics'].items():
         skipped = ', '.join(f'{k} {v}' for k, v in t['skipped'].items()) or 'none'
+        used = f', {t["used"]} used (not written)' if t['used'] else ''
         lines.append(f'  {name} [{t["msgtype"]}]: {t["messages"]} read, {t["written"]} '
-                     f'written, skipped: {skipped}, stamp fallbacks to log time: '
+                     f'written{used}, skipped: {skipped}, stamp fallbacks to log time: '
                      f'{t["stamp_fallbacks"]}')
     r = summary['radar']
     lines.append(f'  radar points: {r["points"]}, dropped non-finite: '
                  f'{r["dropped_nonfinite"]}, sweeps without (filled) columns: '
                  f'{r["missing_columns"] or "none"}')
+    if r['vector_fields']:
+        lines.append(f'  PointCloud2 fields with count > 1 read as their first element '
+                     f'(sweeps): {r["vector_fields"]}')
+    if summary['unused_topics']:
+        lines.append(f'  topics not imported (messages): {summary["unused_topics"]}')
     if summary['camera_info_changed']:
         lines.append(f'  camera_info changed in {summary["camera_info_changed"]} messages '
                      '(the first is used)')
@@ -786,7 +821,7 @@ def write_bag(recording_dir, bag_path, cfg=None, storage: str = 'sqlite3',
     Returns ``{topic: message count}``.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
-    cfg = _cfg(cfg)
+    cfg = config_utils.cfg_dict(cfg, DEFAULT_CONFIG)
     wcfg = cfg['writer']
     ts = _typestore(cfg)
     rec = Recording(recording_dir)
@@ -842,6 +877,7 @@ def write_bag(recording_dir, bag_path, cfg=None, storage: str = 'sqlite3',
 
 __all__ = ['DEFAULT_CONFIG', 'SKIP_REASONS', 'load_config', 'import_bag', 'write_bag',
            'format_summary', 'radar_rows', 'pointcloud2_to_array', 'pointcloud2_fields',
+           'vector_fields',
            'make_pointcloud2', 'image_to_rgb', 'rgb_to_image', 'check_jpeg_bytes',
            'camera_calib_from_info', 'make_camera_info', 'pick_stamp', 'header_stamp_ns',
            'axes_matrix']

@@ -36,7 +36,8 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
-from .dji_log import FlightLog, read_flight_log
+from . import config_utils
+from .dji_log import KEPT_ROW_ISSUES, FlightLog, read_flight_log
 from .drones import get_drone
 from .recording import (Recording, RecordingError, check_jpeg, list_recordings,
                         read_radar_file, transform_points, wrap_angle)
@@ -59,15 +60,24 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / 'configs' / 'converters' 
 def load_config(path=None, options: Optional[dict] = None):
     """The converter config (``configs/converters/uav_default.py`` unless ``path``) with
     ``options`` (``{'key': value}``, dotted keys allowed) merged in."""
-    from mmengine.config import Config
-    cfg = Config.fromfile(str(path or DEFAULT_CONFIG))
-    if options:
-        cfg.merge_from_dict(dict(options))
-    return cfg
+    return config_utils.load_config(DEFAULT_CONFIG, path, options)
 
 
-def _cfg_dict(cfg) -> dict:
-    return cfg.to_dict() if hasattr(cfg, 'to_dict') else dict(cfg)
+def grid_axes(frame, cfg):
+    """``(north, east)``, each (2,): the platform-grid directions of true north and east
+    (``grid_correction``: measured at the platform origin over ``grid_probe_m``; else the
+    literal axes +y / +x)."""
+    if cfg['grid_correction']:
+        return frame.true_axes_in_grid(cfg['grid_probe_m'])
+    return np.array([0.0, 1.0]), np.array([1.0, 0.0])
+
+
+def reference_ns(cam_stamps, radar_stamps=()) -> int:
+    """A recording's reference second (ns): its first camera stamp (else first radar
+    stamp, else 0) floored to a whole second; track times are seconds since it."""
+    first = (int(cam_stamps[0]) if len(cam_stamps)
+             else int(radar_stamps[0]) if len(radar_stamps) else 0)
+    return (first // NS) * NS
 
 
 # ============================================================================ angles
@@ -372,10 +382,11 @@ class RecordingConverter:
         m = rec.meta
         self.stats.update(scene=m.scene, lighting=m.lighting, drone_model=m.drone_model,
                           camera_frames=int(len(self.cam)), radar_sweeps=int(len(self.radar)))
-        dropped = sum(v for k, v in self.log.issues.items() if k != 'unordered_time')
+        dropped = sum(v for k, v in self.log.issues.items() if k not in KEPT_ROW_ISSUES)
         self.stats['log_rows'] = int(len(self.log) + dropped)
         self.stats['valid_log_rows'] = int((self.log.gps_level >= self.cfg.min_gps_level).sum())
         self.stats['log_issues'] = {k: int(v) for k, v in self.log.issues.items()}
+        self.stats['warnings'].extend(f'{rec.flight_log_path}: {w}' for w in self.log.warnings)
         self.grid, self.key_idx = key_grid(self.cam, self.cfg.key_hz, m.camera_fps,
                                            self.cfg.key_tolerance_frames)
         self.stats['key_candidates'] = int(len(self.grid))
@@ -474,6 +485,9 @@ class RecordingConverter:
                               self.radar)
         if res.ok:
             self.stats['clock'] = dict(source='estimated', **res.as_dict())
+            self.stats['warnings'].extend(
+                f'{meta_path}: clock_offset_s estimated {res.offset_s:+.4f} s with a warning: '
+                f'{w}' for w in res.warnings)
             return float(res.offset_s)
         self.stats['clock'] = dict(res.as_dict(), source='assumed_zero', offset_s=0.0)
         self.stats['warnings'].append(
@@ -498,11 +512,8 @@ class RecordingConverter:
         lwh = self.drone.size_lwh
         if len(self.grid) == 0:
             return samples, self.stats
-        ref_ns = (int(self.cam[0]) // NS) * NS
-        if cfg.grid_correction:
-            north, east = self.frame.true_axes_in_grid(cfg.grid_probe_m)
-        else:
-            north, east = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+        ref_ns = reference_ns(self.cam)
+        north, east = grid_axes(self.frame, cfg)
         offset = self._clock_offset(ref_ns, north, east)
         track = log_to_track(self.log, self.frame, offset, ref_ns / NS, cfg.min_gps_level,
                              north, east)
@@ -663,7 +674,7 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
     cpu = time.process_time() - cpu_start
     meta = {'dataset': 'srcf-uav', 'info_version': INFO_VERSION, 'classes': CLASSES,
             'categories': {c: i for i, c in enumerate(CLASSES)},
-            'converter_cfg': _cfg_dict(cfg),
+            'converter_cfg': config_utils.cfg_dict(cfg, DEFAULT_CONFIG),
             'clock_offsets': {st['recording']: st['clock'] for st in stats
                               if st.get('clock') is not None}}
     idx = 0
@@ -727,7 +738,7 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
         coverage[s] = [list(m) for m in missing]
         for m in missing:
             warnings.append(f'split {s} has no sample of (scene, lighting, drone) = {m}')
-    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'refused': {}}
+    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'refused': {}, 'warnings': {}}
     for st in stats:
         c = st.get('clock')
         if st['error'] is not None or c is None:
@@ -735,6 +746,10 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
         clock[c['source']] += 1
         if c['source'] == 'assumed_zero':
             clock['refused'][c['status']] = clock['refused'].get(c['status'], 0) + 1
+        elif c['source'] == 'estimated':
+            for w in c.get('warnings', []):
+                reason = w.split(':', 1)[0]          # warnings start with their reason
+                clock['warnings'][reason] = clock['warnings'].get(reason, 0) + 1
     totals['clock_offset'] = clock
     n_cand = totals['key_candidates']
     return {'recordings': stats, 'totals': totals, 'per_split': per_split,
@@ -801,7 +816,10 @@ def format_summary(summary: dict) -> str:
         lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "
                      f"assumed_zero={co['assumed_zero']}" + (
                          ' (' + ', '.join(f'{k}={v}' for k, v in sorted(co['refused'].items()))
-                         + ')' if co['refused'] else ''))
+                         + ')' if co['refused'] else '')
+                     + ('; estimates with warnings: ' + ', '.join(
+                         f'{k}={v}' for k, v in sorted(co['warnings'].items()))
+                        if co.get('warnings') else ''))
     if summary['log_issues']:
         lines.append('log issues total: ' + ', '.join(f'{k}={v}' for k, v in
                                                       sorted(summary['log_issues'].items())))
@@ -815,7 +833,8 @@ def format_summary(summary: dict) -> str:
     return '\n'.join(lines)
 
 
-__all__ = ['REASONS', 'RECORDING_REASON', 'SPLITS', 'load_config', 'wrap_angle',
+__all__ = ['REASONS', 'RECORDING_REASON', 'SPLITS', 'NS', 'load_config', 'grid_axes',
+           'reference_ns', 'wrap_angle',
            'heading_to_yaw', 'PoseTrack', 'log_to_track', 'box_corners',
            'points_in_box', 'project', 'box_to_2d', 'radar_rcs', 'radar_to_platform',
            'key_grid', 'select_history', 'select_radar', 'assign_blocks', 'RecordingConverter',

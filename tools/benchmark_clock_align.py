@@ -30,18 +30,8 @@ ROOT = Path(__file__).resolve().parents[1]
 FAST_CAMERA = ['image_size=(96,54)', 'camera_fps=2.0']
 
 
-def _kv(items):
-    out = {}
-    for it in items or []:
-        k, v = it.split('=', 1)
-        try:
-            out[k] = eval(v, {}, {})        # numbers, tuples, None, True/False
-        except Exception:                   # noqa: BLE001 - plain strings stay strings
-            out[k] = v
-    return out
-
-
 def main(argv=None):
+    from mmengine.config import DictAction
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument('--config', default=str(ROOT / 'configs/simulator/uav_sim_small.py'))
@@ -50,10 +40,11 @@ def main(argv=None):
     p.add_argument('--duration-s', type=float, default=20.0)
     p.add_argument('--sim-options', nargs='*', default=[],
                    help='extra simulator --cfg-options, e.g. "drone_list=[\'m350rtk\']"')
-    p.add_argument('--conv-options', nargs='*', default=[],
-                   help='converter config overrides, e.g. clock_align.search_s=3.0')
+    p.add_argument('--conv-options', nargs='+', action=DictAction, default={},
+                   help='converter config overrides (mmengine --cfg-options syntax), e.g. '
+                        'clock_align.search_s=3.0')
     args = p.parse_args(argv)
-    conv = load_config(options=dict(show_progress=False, **_kv(args.conv_options)))
+    conv = load_config(options=dict(args.conv_options, show_progress=False))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for off in args.offsets:

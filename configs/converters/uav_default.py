@@ -49,6 +49,11 @@ clock_align = dict(
     doppler_check_max_mps=4.0,    # ... only sweeps with |range rate| <= this are checked
     doppler_tol_mps=0.5,          # v_r agrees with the RTK range rate within this (m/s)
     min_doppler_agreement=0.5,    # agreeing share of checked sweeps, else `doppler_mismatch`
+    min_doppler_checked=10,       # fewer checked sweeps: the offset is not Doppler-checked
+    require_doppler_check=False,  # True: not checked -> refusal `doppler_unchecked`;
+    # False: status ok with the warning `doppler_unchecked` (reported, counted in the
+    # summary) and the confidence times this factor
+    doppler_unchecked_confidence_factor=0.5,
     max_chunk_elements=2_000_000,  # memory cap of the coarse search (offsets x points)
 )
 

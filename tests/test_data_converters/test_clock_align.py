@@ -8,7 +8,7 @@ import pytest
 
 from data_converters import simulate
 from data_converters import uav_converter as uc
-from data_converters.clock_align import REFUSALS, estimate_recording_offset
+from data_converters.clock_align import REFUSALS, WARNINGS, estimate_recording_offset
 from data_converters.recording import Recording, list_recordings
 
 try:
@@ -18,7 +18,6 @@ except ImportError:  # rootdir-style test collection (no package)
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM_CONFIG = str(ROOT / 'configs/simulator/uav_sim_small.py')
-RADAR_HZ = 20.0                        # the simulator config's radar rate
 
 
 def _cfg(**kw):
@@ -48,10 +47,12 @@ def test_recovers_injected_offset_within_one_radar_frame(tmp_path, offset, seed,
     head = (Path(path) / 'flight_log.csv').read_text().splitlines()[:2]
     assert (head[0] == 'sep=;') == layout.endswith(';')
     res = estimate_recording_offset(path, _cfg())
+    radar_period = 1.0 / Recording(path).meta.radar_hz
     assert res.metrics['motion_s'] >= 10.0           # the claim is for >= 10 s of motion
     assert res.ok, (res.status, res.reason)
-    assert abs(res.offset_s - offset) < 1.0 / RADAR_HZ
-    assert res.offset_std_s < 1.0 / RADAR_HZ
+    assert res.warnings == []
+    assert abs(res.offset_s - offset) < radar_period
+    assert res.offset_std_s < radar_period
     assert 0.5 < res.confidence <= 1.0
     m = res.metrics
     assert m['doppler_agreement'] > 0.8 and m['peak_ratio'] < 0.5
@@ -84,7 +85,83 @@ def test_factory_offset_and_refusals(tmp_path):
     # the offset outside the search window
     res = estimate_recording_offset(truth.root, _cfg(**{'clock_align.search_s': 0.5}))
     assert res.status in ('at_search_edge', 'ambiguous_peak')
-    assert set(REFUSALS) >= {'hovering', 'no_radar_returns', 'too_little_motion'}
+    assert res.status in REFUSALS
+
+
+def test_refusals_without_overlap_returns_or_association(tmp_path):
+    # every log row below min_gps_level: no pose overlaps the radar span
+    res = estimate_recording_offset(_factory(tmp_path / 'nofix', gps_drops=[(-100.0, 100.0)],
+                                             drop_level=3).root, _cfg())
+    assert res.status == 'no_log_overlap' and res.offset_s is None
+    assert '0 valid log row(s)' in res.reason
+    # every radar point far from the drone's range band
+    far = _factory(tmp_path / 'far')
+    for s in far.radar_ns:
+        p = far.radar_path(s)
+        pts = np.fromfile(p, '<f4').reshape(-1, 6)
+        pts[:, :3] = (0.0, 200.0, 0.0)                # 200 m down the boresight
+        pts.tofile(p)
+    res = estimate_recording_offset(far.root, _cfg())
+    assert res.status == 'no_returns_near_track' and 'range band' in res.reason
+    # associated sweeps cover less time than min_associated_s (longer than the recording)
+    res = estimate_recording_offset(_factory(tmp_path / 'assoc').root,
+                                    _cfg(**{'clock_align.min_associated_s': 100.0}))
+    assert res.status == 'too_few_associated' and '< 100.0 s' in res.reason
+    assert res.metrics['n_associated'] > 0
+
+
+def test_doppler_unchecked_is_a_warning_or_a_refusal(tmp_path):
+    """No sweep slow enough to check (doppler_check_max_mps = 0, no doppler_v_max_mps): ok
+    with the warning and a reduced confidence by default, refused when required."""
+    truth = _factory(tmp_path)
+    base = estimate_recording_offset(truth.root, _cfg())
+    assert base.ok and base.warnings == [] and base.metrics['doppler_checked'] > 0
+    unchecked = {'clock_align.doppler_check_max_mps': 0.0}
+    res = estimate_recording_offset(truth.root, _cfg(**unchecked))
+    factor = _cfg()['clock_align']['doppler_unchecked_confidence_factor']
+    assert res.ok and res.offset_s == pytest.approx(base.offset_s)
+    assert res.metrics['doppler_checked'] == 0
+    assert res.metrics['doppler_agreement'] != res.metrics['doppler_agreement']   # NaN
+    assert len(res.warnings) == 1 and res.warnings[0].startswith('doppler_unchecked:')
+    assert res.warnings[0].split(':')[0] in WARNINGS
+    assert res.confidence == pytest.approx((1.0 - res.metrics['peak_ratio']) * factor)
+    assert res.confidence < base.confidence
+    res = estimate_recording_offset(truth.root, _cfg(**unchecked, **{
+        'clock_align.require_doppler_check': True}))
+    assert res.status == 'doppler_unchecked' and res.offset_s is None
+    assert 'require_doppler_check' in res.reason
+    assert abs(res.metrics['rejected_offset_s'] - 1.0) < 0.01
+    # the converter reports and counts the warning
+    summary = uc.convert(tmp_path / 'src', tmp_path / 'out', 'uav',
+                         _cfg(block_s=100.0, min_blocks_per_split=0, **unchecked),
+                         verbose=False)
+    clock = summary['recordings'][0]['clock']
+    assert clock['source'] == 'estimated' and len(clock['warnings']) == 1
+    assert clock['warnings'][0].startswith('doppler_unchecked:')
+    assert summary['totals']['clock_offset']['warnings'] == {'doppler_unchecked': 1}
+    assert any('doppler_unchecked' in w for w in summary['warnings'])
+    assert 'estimates with warnings: doppler_unchecked=1' in uc.format_summary(summary)
+
+
+def test_doppler_wrap_to_the_unambiguous_interval(tmp_path):
+    """A radar whose |v_r| aliases beyond doppler_v_max_mps: without the wrap the Doppler
+    check fails, with it every sweep is checked and agrees."""
+    vmax = 0.8                                   # the factory's range rate reaches ~1.8 m/s
+    truth = _factory(tmp_path)
+    for s in truth.radar_ns:
+        p = truth.radar_path(s)
+        pts = np.fromfile(p, '<f4').reshape(-1, 6)
+        pts[:, 3] = (pts[:, 3] + vmax) % (2 * vmax) - vmax
+        pts.tofile(p)
+    tight = {'clock_align.doppler_tol_mps': 0.2}
+    res = estimate_recording_offset(truth.root, _cfg(**tight))
+    assert res.status == 'doppler_mismatch', (res.status, res.reason)
+    res = estimate_recording_offset(truth.root, _cfg(**tight, **{
+        'clock_align.doppler_v_max_mps': vmax}))
+    assert res.ok and abs(res.offset_s - 1.0) < 0.01 and res.warnings == []
+    m = res.metrics
+    assert m['doppler_wrapped'] and m['doppler_checked'] > 0.9 * m['n_associated']
+    assert m['doppler_agreement'] > 0.95
 
 
 def test_doppler_cross_check_catches_a_wrong_sign(tmp_path):
@@ -119,7 +196,7 @@ def test_converter_meta_override_wins_and_null_is_estimated(tmp_path):
     assert clocks['null']['source'] == 'estimated'
     assert abs(clocks['null']['offset_s'] - 1.0) < 0.01
     assert summary['totals']['clock_offset'] == {'meta': 1, 'estimated': 1, 'assumed_zero': 0,
-                                                 'refused': {}}
+                                                 'refused': {}, 'warnings': {}}
     assert 'clock null: estimated +1.00' in uc.format_summary(summary)
     errs = {'meta': [], 'null': []}
     infos = mmengine.load(str(out / 'uav_infos_train.pkl'))

@@ -248,13 +248,14 @@ def test_dji_log_parser_whole_second_stamps_use_fly_time(sim, tmp_path):
 
 
 def test_rtk_columns_preferred_where_valid(sim, tmp_path):
-    """OSD positions off by ~10 m, RTK columns exact except a few rows without a fix:
-    those rows fall back to OSD and are counted."""
+    """OSD positions off by ~10 m (altitude 20 m), RTK columns exact except a few rows
+    without a fix: those rows fall back to OSD and are counted; the altitude disagreement
+    is reported."""
     flight, frame, _, log = sim
     rtk = np.stack([log.lat, log.lon, log.alt], axis=1)
     osd = log.select(np.ones(len(log), bool))
     osd.lat = log.lat + 1e-4
-    osd.alt = log.alt + 5.0
+    osd.alt = log.alt + 20.0
     no_fix = np.zeros(len(log), bool)
     no_fix[[3, 4, 10]] = True
     rtk[no_fix] = np.nan
@@ -264,6 +265,8 @@ def test_rtk_columns_preferred_where_valid(sim, tmp_path):
     write_flightreader_csv(p, osd, units='metric', sep=';', rtk=rtk)
     back = read_flight_log(p)
     assert back.sources == {'rtk': len(log) - 4, 'osd': 4}
+    assert back.issues == {'rtk_osd_altitude_mismatch': len(log) - 4}
+    assert '-20.00 m' in back.warnings[0]
     np.testing.assert_allclose(back.lat[~no_fix], log.lat[~no_fix], atol=1e-9)
     np.testing.assert_allclose(back.alt[~no_fix], log.alt[~no_fix], atol=1e-3)
     np.testing.assert_allclose(back.lat[no_fix], osd.lat[no_fix], atol=1e-9)
@@ -319,3 +322,136 @@ def test_unknown_layout_and_broken_osd_files_name_file_and_column(sim, tmp_path)
     p.write_text('\n'.join(lines) + '\n')
     with pytest.raises(RecordingError, match=r'field OSD.latitude: row 5: not a number'):
         read_flight_log(p)
+
+
+# ----------------------------------------------------------------------------- fixtures
+# Hand-written exports with literal expected SI values: independent of the writers and of
+# UNIT_FACTORS (a wrong factor fails here). T0 = 2024-06-01T07:00:00Z.
+_T0_UTC = 1717225200.0
+_KNOT = 1852.0 / 3600.0              # m/s per knot (the definition)
+
+AIRDATA_IMPERIAL = '''\
+time(millisecond),datetime(utc),latitude,longitude,altitude_above_seaLevel(feet),satellites,\
+gpslevel, xSpeed(mph), ySpeed(mph), zSpeed(mph), compass_heading(degrees), pitch(degrees),\
+ roll(degrees)
+0,2024-06-01 07:00:00,22.3,114.17,1000,18,5,10,-20,1,90,-2,1
+500,2024-06-01 07:00:00,22.30001,114.17002,1010,18,5,0,0,0,359.5,0,0
+1000,2024-06-01 07:00:01,22.30002,114.17004,0,18,,0,0,0,0,0,0
+'''
+AIRDATA_METRIC_KMH = '''\
+time(millisecond),datetime(utc),latitude,longitude,altitude_above_seaLevel(meters),gpslevel,\
+ xSpeed(km/h), ySpeed(km/h), zSpeed(km/h), compass_heading(degrees), pitch(degrees),\
+ roll(degrees)
+0,2024-06-01 07:00:00,22.3,114.17,100,5,36,-7.2,3.6,10,0,0
+200,2024-06-01 07:00:00,22.3,114.17,100.5,5,0,0,0,20,0,0
+'''
+DJI_LOG_PARSER = '''\
+CUSTOM.dateTime,OSD.latitude,OSD.longitude,OSD.height,HOME.altitude,OSD.xSpeed,OSD.ySpeed,\
+OSD.zSpeed,OSD.pitch,OSD.roll,OSD.yaw,OSD.gpsLevel
+2024-06-01T07:00:00.250Z,22.3,114.17,30,12.5,3.5,-1.25,0.5,-4,2,-90,5
+2024-06-01T09:00:00.5+02:00,22.3,114.17,31,12.5,0,0,0,0,0,179.5,4
+2024-06-01t07:00:00.75z,22.3,114.17,32,12.5,0,0,0,0,0,0,
+'''
+FLIGHTREADER_IMPERIAL = '''\
+sep=,
+CUSTOM.updateTime [epoch],OSD.latitude,OSD.longitude,OSD.altitude [ft],OSD.xSpeed [MPH],\
+OSD.ySpeed [knots],OSD.zSpeed [ft/s],OSD.pitch,OSD.roll,OSD.yaw,OSD.yaw [360],OSD.gpsLevel
+1717225200000,22.3,114.17,1000,10,1,1,0,0,-90,270,5
+1717225200100,22.3,114.17,500,-10,2,-1,0,0,0,0,5
+'''
+FLIGHTREADER_SEMICOLON_RTK = '''\
+sep=;
+CUSTOM.updateTime [epoch];OSD.latitude;OSD.longitude;OSD.altitude [m];OSD.xSpeed [m/s];\
+OSD.ySpeed [m/s];OSD.zSpeed [m/s];OSD.pitch;OSD.roll;OSD.yaw;OSD.gpsLevel;\
+RTK.aircraftLatitude;RTK.aircraftLongitude;RTK.aircraftHeight [m]
+1717225200000;22,3;114,17;50,5;10,5;0;0;0;0;0;5;22,30000001;114,17000002;50,25
+1717225200200;22,3;114,17;51;0;0;0;0;0;0;5;;;
+'''
+
+
+def _fixture(tmp_path, text, name='log.csv'):
+    p = tmp_path / name
+    p.write_text(text)
+    return read_flight_log(p)
+
+
+def test_fixture_airdata_imperial_literal_values(tmp_path):
+    log = _fixture(tmp_path, AIRDATA_IMPERIAL)
+    assert log.layout == 'airdata'
+    np.testing.assert_allclose(log.t - _T0_UTC, [0.0, 0.5, 1.0], atol=1e-6)
+    np.testing.assert_allclose(log.alt, [304.8, 307.848, 0.0], atol=1e-9)   # 1000, 1010 ft
+    np.testing.assert_allclose(log.vel_ned[0], [4.4704, -8.9408, 0.44704], atol=1e-9)
+    np.testing.assert_allclose(log.heading_deg, [90.0, 359.5, 0.0])
+    np.testing.assert_allclose(log.lat, [22.3, 22.30001, 22.30002])
+    # a blank gpslevel cell is level 0, counted (the row is kept)
+    np.testing.assert_array_equal(log.gps_level, [5, 5, 0])
+    assert log.issues == {'no_gps_level': 1}
+
+
+def test_fixture_airdata_kmh_literal_values(tmp_path):
+    log = _fixture(tmp_path, AIRDATA_METRIC_KMH)
+    np.testing.assert_allclose(log.vel_ned[0], [10.0, -2.0, 1.0], atol=1e-9)  # 36 km/h etc.
+    np.testing.assert_allclose(log.alt, [100.0, 100.5])
+    np.testing.assert_allclose(log.t - _T0_UTC, [0.0, 0.2], atol=1e-6)
+    assert log.issues == {}
+
+
+def test_fixture_dji_log_parser_literal_values(tmp_path):
+    log = _fixture(tmp_path, DJI_LOG_PARSER)
+    assert log.layout == 'dji-log-parser'
+    # Z, a +02:00 offset and lower-case t/z; fractions kept
+    np.testing.assert_allclose(log.t - _T0_UTC, [0.25, 0.5, 0.75], atol=1e-6)
+    np.testing.assert_allclose(log.alt, [42.5, 43.5, 44.5])           # height + HOME.altitude
+    np.testing.assert_allclose(log.vel_ned[0], [3.5, -1.25, 0.5])     # SI, no units
+    np.testing.assert_allclose(log.heading_deg, [270.0, 179.5, 0.0])   # yaw -180..180 -> 0-360
+    np.testing.assert_array_equal(log.gps_level, [5, 4, 0])
+    assert log.issues == {'no_gps_level': 1}
+
+
+def test_fixture_flightreader_imperial_literal_values(tmp_path):
+    log = _fixture(tmp_path, FLIGHTREADER_IMPERIAL)
+    assert log.layout == 'flightreader'
+    np.testing.assert_allclose(log.t - _T0_UTC, [0.0, 0.1], atol=1e-6)
+    np.testing.assert_allclose(log.alt, [304.8, 152.4], atol=1e-9)     # 1000 ft, 500 ft
+    np.testing.assert_allclose(log.vel_ned[:, 0], [4.4704, -4.4704], atol=1e-9)   # 10 mph
+    np.testing.assert_allclose(log.vel_ned[:, 1], [_KNOT, 2 * _KNOT], atol=1e-9)  # knots
+    np.testing.assert_allclose(log.vel_ned[:, 2], [0.3048, -0.3048], atol=1e-9)   # 1 ft/s
+    np.testing.assert_allclose(log.heading_deg, [270.0, 0.0])          # the [360] column
+
+
+def test_fixture_flightreader_semicolon_rtk_literal_values(tmp_path):
+    log = _fixture(tmp_path, FLIGHTREADER_SEMICOLON_RTK)
+    np.testing.assert_allclose(log.vel_ned[0], [10.5, 0.0, 0.0])       # decimal comma
+    np.testing.assert_allclose(log.lat, [22.30000001, 22.3], atol=1e-12)   # RTK, then OSD
+    np.testing.assert_allclose(log.alt, [50.25, 51.0])
+    assert log.sources == {'rtk': 1, 'osd': 1}
+    assert log.issues == {} and log.warnings == []      # 0.25 m apart: consistent
+
+
+def test_rtk_osd_altitude_mismatch_is_reported(tmp_path):
+    """An RTK height 30 m above the OSD altitude on every row with both (e.g. ellipsoid vs
+    sea level): counted and warned with the median difference."""
+    from data_converters.dji_log import RTK_OSD_ALT_TOLERANCE_M
+    text = FLIGHTREADER_SEMICOLON_RTK.replace(';50,25\n', ';80,5\n')
+    log = _fixture(tmp_path, text)
+    assert log.issues == {'rtk_osd_altitude_mismatch': 1}
+    assert len(log.warnings) == 1 and log.warnings[0].startswith('rtk_osd_altitude_mismatch')
+    assert '+30.00 m' in log.warnings[0] and str(RTK_OSD_ALT_TOLERANCE_M) in log.warnings[0]
+    assert str(tmp_path / 'log.csv') in log.warnings[0]
+    np.testing.assert_allclose(log.alt, [80.5, 51.0])                  # RTK where valid
+
+
+def test_stalled_fly_time_is_its_own_reason(tmp_path):
+    """dji-log-parser with whole-second stamps: after landing OSD.flyTime stops while the
+    stamps go on. Those rows are dropped as `stalled_fly_time` (not `duplicate_time`) and
+    do not shift the log start; a repeated row within its second stays a duplicate."""
+    head = ('CUSTOM.dateTime,OSD.flyTime,OSD.latitude,OSD.longitude,OSD.altitude,OSD.xSpeed,'
+            'OSD.ySpeed,OSD.zSpeed,OSD.pitch,OSD.roll,OSD.yaw,OSD.gpsLevel\n')
+    rows = [('07:00:00', '0.0'), ('07:00:00', '0.5'), ('07:00:00', '0.5'),   # a duplicate
+            ('07:00:01', '1.0'), ('07:00:01', '1.5'),
+            ('07:00:02', '1.5'), ('07:00:03', '1.5')]                         # landed
+    text = head + ''.join(f'2024-06-01T{s}Z,{f},22.3,114.17,50,0,0,0,0,0,0,5\n'
+                          for s, f in rows)
+    log = _fixture(tmp_path, text)
+    assert log.issues == {'stalled_fly_time': 2, 'duplicate_time': 1}
+    np.testing.assert_allclose(log.t - _T0_UTC, [0.0, 0.5, 1.0, 1.5], atol=1e-6)

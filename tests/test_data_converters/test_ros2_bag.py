@@ -12,6 +12,7 @@ from mmengine import Config
 
 from data_converters import import_bag as import_cli
 from data_converters import ros2_bag, simulate, uav_converter
+from data_converters.dji_log import read_flight_log
 from data_converters.recording import Recording, RecordingError, list_recordings, read_jpeg
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,6 +35,12 @@ def _import(bag, out, rec: Recording, cfg=None, **kw):
     return ros2_bag.import_bag(bag, out, cfg or CFG, calib=rec.root / 'calib.json',
                                meta=rec.root / 'meta.json',
                                flight_log=rec.flight_log_path, verbose=False, **kw)
+
+
+def _check_counts(summary):
+    """Every message of every topic is written, used or skipped under a reason."""
+    for name, t in summary['topics'].items():
+        assert t['messages'] == t['written'] + t['used'] + sum(t['skipped'].values()), name
 
 
 def _bag_images(bag):
@@ -69,6 +76,11 @@ def test_round_trip(sim, tmp_path, storage, compressed, encoding):
     assert summary['stamp_fallbacks'] == 0 and summary['skipped'] == 0
     assert summary['messages'] == n_rad + 2 * n_cam and summary['messages_per_s'] > 0
     assert summary['topics'][img_topic]['written'] == n_cam
+    # camera_info: the first is written (calib.json), the others compared with it
+    info = summary['topics'][CFG['topics']['camera_info']]
+    assert (info['written'], info['used']) == (1, n_cam - 1)
+    _check_counts(summary)
+    assert summary['unused_topics'] == {}
     # radar: the columns a bag carries are exact (float32), noise takes the fill value
     n_pts = 0
     for s in sim.radar_stamps():
@@ -288,13 +300,17 @@ def test_bad_messages_are_skipped_and_counted(sim, tmp_path):
     assert 'bad_jpeg 1' in ros2_bag.format_summary(summary)
 
 
-def test_missing_radar_topic(sim, tmp_path):
+@pytest.mark.parametrize('missing', ['radar', 'camera_info'])
+def test_missing_topic(sim, tmp_path, missing):
+    """A bag without the radar or the camera_info topic fails naming the bag and the topic;
+    nothing is left behind."""
     bag = tmp_path / 'bag'
-    ros2_bag.write_bag(sim.root, bag, CFG, include=('image', 'camera_info'))
+    ros2_bag.write_bag(sim.root, bag, CFG,
+                       include=[k for k in ('radar', 'image', 'camera_info') if k != missing])
     with pytest.raises(RecordingError) as e:
         _import(bag, tmp_path / 'rec', sim)
-    assert e.value.path == str(bag) and e.value.field == 'topics.radar'
-    assert CFG['topics']['radar'] in e.value.message
+    assert e.value.path == str(bag) and e.value.field == f'topics.{missing}'
+    assert CFG['topics'][missing] in e.value.message
     assert not (tmp_path / 'rec').exists()
 
 
@@ -309,14 +325,11 @@ def test_pointcloud_without_xyz(sim, tmp_path):
     assert not (tmp_path / 'rec').exists()
 
 
-def test_missing_camera_info(sim, tmp_path):
+def test_camera_from_calib_if_missing(sim, tmp_path):
+    """Without camera_info the calib JSON's camera block may stand in when the config
+    allows it."""
     bag = tmp_path / 'bag'
     ros2_bag.write_bag(sim.root, bag, CFG, include=('radar', 'image'))
-    with pytest.raises(RecordingError) as e:
-        _import(bag, tmp_path / 'rec', sim)
-    assert e.value.path == str(bag) and e.value.field == 'topics.camera_info'
-    assert CFG['topics']['camera_info'] in e.value.message
-    # the calib JSON's camera block may stand in when the config allows it
     cfg = dict(CFG, camera_from_calib_if_missing=True)
     _import(bag, tmp_path / 'rec', sim, cfg=cfg)
     assert Recording(tmp_path / 'rec').calib.camera == sim.calib.camera
@@ -383,3 +396,154 @@ def test_cli(sim, tmp_path):
     import_cli.main(args + ['--overwrite'])
     with pytest.raises(SystemExit, match='topics.radar'):
         import_cli.main(args[:-4] + ['show_progress=False', '--overwrite'])
+
+
+def test_other_topics_are_counted_as_unused(sim, tmp_path):
+    """Topics the config does not import (std_msgs/String, sensor_msgs/Imu, the
+    non-preferred raw image topic) are counted per topic under unused_topic; a vector
+    PointField (count > 1) is read as its first element and counted."""
+    ts = ros2_bag._typestore(CFG)
+    t = CFG['topics']
+    items = _messages(sim)
+    n_rad = sum(it[0] == t['radar'] for it in items)
+    for it in items:
+        if it[0] == t['radar']:
+            for f in it[3].fields:
+                if f.name == 'intensity':
+                    f.count = 2
+    Header = ts.types['std_msgs/msg/Header']
+    Vec, Quat = ts.types['geometry_msgs/msg/Vector3'], ts.types['geometry_msgs/msg/Quaternion']
+    t0 = items[0][2]
+    for k in range(2):
+        items.append(('/chatter', 'std_msgs/msg/String', t0 + k, ts.types[
+            'std_msgs/msg/String'](data=f'hello {k}')))
+    for k in range(3):
+        items.append(('/imu', 'sensor_msgs/msg/Imu', t0 + k, ts.types['sensor_msgs/msg/Imu'](
+            header=Header(stamp=ros2_bag._stamp_msg(ts, t0 + k), frame_id='imu'),
+            orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=np.zeros(9),
+            angular_velocity=Vec(x=0.0, y=0.0, z=0.0), angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=Vec(x=0.0, y=0.0, z=9.81),
+            linear_acceleration_covariance=np.zeros(9))))
+    cam = sim.calib.camera
+    items.append((t['image'], ros2_bag.IMAGE, t0, ros2_bag.rgb_to_image(
+        ts, np.zeros((cam.height, cam.width, 3), np.uint8), t0, 'rgb8', CFG, 'c')))
+    bag = tmp_path / 'bag'
+    _write_custom_bag(bag, sorted(items, key=lambda x: x[2]))
+    summary = _import(bag, tmp_path / 'rec', sim)
+    assert summary['unused_topics'] == {'/chatter': 2, '/imu': 3, t['image']: 1}
+    chatter = summary['topics']['/chatter']
+    assert chatter['msgtype'] == 'std_msgs/msg/String' and chatter['role'] == 'unused'
+    assert (chatter['messages'], chatter['written']) == (2, 0)
+    assert chatter['skipped'] == {'unused_topic': 2}
+    assert summary['topics'][t['image']]['role'] == 'image'
+    assert summary['skipped'] == 6
+    _check_counts(summary)
+    # 'messages' counts what was read: 3 radar, 3 images, 3 camera_info
+    assert summary['messages'] == 9
+    assert any('/imu' in ex and 'sensor_msgs/msg/Imu' in ex
+               for ex in summary['examples']['unused_topic'])
+    assert "'/chatter': 2" in ros2_bag.format_summary(summary)
+    assert summary['radar']['vector_fields'] == {'intensity': n_rad}
+    got = Recording(tmp_path / 'rec')
+    assert got.meta.extra['import']['unused_topics'] == summary['unused_topics']
+    assert len(got.camera_stamps()) == 3 and len(got.radar_stamps()) == n_rad
+
+
+def test_vector_fields():
+    ts = ros2_bag._typestore(CFG)
+    msg = _cloud(ts, [('x', 0, 'f4'), ('y', 4, 'f4'), ('z', 8, 'f4'), ('intensity', 12, 'f4')],
+                 [[1.0, 2.0, 3.0, 4.0]], 16)
+    names, _ = ros2_bag.pointcloud2_fields(msg, CFG)
+    assert ros2_bag.vector_fields(msg, names) == []
+    msg.fields[3].count = 3
+    assert ros2_bag.vector_fields(msg, names) == ['intensity']
+
+
+RED = (255, 0, 0)
+# literal bytes of one pure-red pixel per encoding (written independently of the config)
+RED_PIXEL = {'rgb8': [255, 0, 0], 'bgr8': [0, 0, 255], 'rgba8': [255, 0, 0, 255],
+             'bgra8': [0, 0, 255, 255]}
+
+
+def _red_image(ts, encoding, width, height, stamp):
+    px = np.asarray(RED_PIXEL[encoding], np.uint8)
+    Header = ts.types['std_msgs/msg/Header']
+    return ts.types[ros2_bag.IMAGE](
+        header=Header(stamp=ros2_bag._stamp_msg(ts, stamp), frame_id='c'), height=height,
+        width=width, encoding=encoding, is_bigendian=0, step=width * len(px),
+        data=np.tile(px, width * height))
+
+
+def test_raw_image_channel_order(sim, tmp_path):
+    """Hand-built pure-red frames in rgb8 / bgr8 / rgba8 / bgra8 import as red."""
+    ts = ros2_bag._typestore(CFG)
+    cam = sim.calib.camera
+    t = CFG['topics']
+    for enc in RED_PIXEL:
+        rgb = ros2_bag.image_to_rgb(_red_image(ts, enc, cam.width, cam.height, 1), CFG)
+        assert rgb.shape == (cam.height, cam.width, 3)
+        assert np.all(rgb == RED), enc
+    items = [it for it in _messages(sim, n_cam=len(RED_PIXEL))
+             if it[0] != t['compressed_image']]
+    stamps = [int(s) for s in sim.camera_stamps()[:len(RED_PIXEL)]]
+    for enc, s in zip(RED_PIXEL, stamps):
+        items.append((t['image'], ros2_bag.IMAGE, s,
+                      _red_image(ts, enc, cam.width, cam.height, s)))
+    bag = tmp_path / 'bag'
+    _write_custom_bag(bag, sorted(items, key=lambda x: x[2]))
+    summary = _import(bag, tmp_path / 'rec', sim)
+    assert summary['image_topic'] == t['image']
+    assert summary['topics'][t['image']]['written'] == len(RED_PIXEL)
+    got = Recording(tmp_path / 'rec')
+    for enc, s in zip(RED_PIXEL, stamps):
+        mean = got.read_image(s).reshape(-1, 3).mean(0)      # through JPEG: approximately
+        assert mean[0] > 240 and mean[1] < 15 and mean[2] < 15, (enc, mean)
+
+
+def test_rates_estimated_when_meta_lacks_them(sim, tmp_path):
+    bag = tmp_path / 'bag'
+    ros2_bag.write_bag(sim.root, bag, CFG)
+    meta = json.loads((sim.root / 'meta.json').read_text())
+    rates = ('camera_fps', 'radar_hz', 'log_hz')
+    for name in rates:
+        del meta[name]
+    summary = ros2_bag.import_bag(bag, tmp_path / 'rec', CFG, calib=sim.root / 'calib.json',
+                                  meta=meta, flight_log=sim.flight_log_path, verbose=False)
+    assert summary['estimated_meta'] == list(rates)
+    got = Recording(tmp_path / 'rec')
+    # 1 / the median stamp interval: the simulator jitters its stamps around the nominal rate
+    stamps = {'camera_fps': sim.camera_stamps(), 'radar_hz': sim.radar_stamps(),
+              'log_hz': np.round(read_flight_log(sim.flight_log_path).t * uav_converter.NS)}
+    for name in rates:
+        assert getattr(got.meta, name) == pytest.approx(getattr(sim.meta, name), rel=0.01)
+        assert getattr(got.meta, name) == pytest.approx(
+            uav_converter.NS / np.median(np.diff(stamps[name])))
+    assert got.meta.extra['import']['estimated_meta'] == list(rates)
+    assert 'estimated from stamps' in ros2_bag.format_summary(summary)
+    # too few stamps to estimate: an error naming the field
+    with pytest.raises(RecordingError) as e:
+        ros2_bag.import_bag(bag, tmp_path / 'rec2', CFG,
+                            calib=sim.root / 'calib.json', meta=meta,
+                            flight_log=_one_row_log(sim, tmp_path), verbose=False)
+    assert e.value.field == 'log_hz' and 'too few stamps' in e.value.message
+    assert not (tmp_path / 'rec2').exists()
+
+
+def _one_row_log(sim, tmp_path):
+    lines = sim.flight_log_path.read_text().splitlines()
+    p = tmp_path / 'one_row.csv'
+    p.write_text('\n'.join(lines[:2]) + '\n')
+    return p
+
+
+def test_bare_mcap_file(sim, tmp_path):
+    """The .mcap file itself (without its metadata.yaml) imports like the bag folder."""
+    bag = tmp_path / 'bag'
+    ros2_bag.write_bag(sim.root, bag, CFG, storage='mcap')
+    alone = tmp_path / 'alone.mcap'
+    shutil.copyfile(next(bag.glob('*.mcap')), alone)
+    summary = _import(alone, tmp_path / 'rec', sim)
+    got = Recording(tmp_path / 'rec')
+    assert np.array_equal(got.radar_stamps(), sim.radar_stamps())
+    assert np.array_equal(got.camera_stamps(), sim.camera_stamps())
+    assert summary['bag'] == str(alone) and summary['skipped'] == 0
