@@ -36,6 +36,7 @@ echo "== 3/6 browse images -> $work/browse"
 train_cfg="${TRAIN_CONFIG:-configs/srcf_uav/srcf-uav-cpu_r18_4f_192x512_1e_uav.py}"
 base_cfg="${BASELINE_CONFIG:-configs/baselines/sparsebev-cpu_r18_4f_192x512_1e_uav.py}"
 data_opts=("train_dataloader.dataset.data_root=$work/data/"
+           "val_dataloader.dataset.data_root=$work/data/"
            "test_dataloader.dataset.data_root=$work/data/")
 
 ckpt_of() { ls -t "$work/$1"/train/epoch_*.pth | head -1; }
