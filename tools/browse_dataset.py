@@ -54,13 +54,8 @@ def build_browse_dataset(cfg: Config, split: str, aug: bool, data_root: str = No
 
 
 def build_visualizer(cfg: Config):
-    from mmdet3d.registry import VISUALIZERS
-    vis_cfg = copy.deepcopy(cfg.get('visualizer', None) or {})
-    if vis_cfg.get('type') != 'UAVLocalVisualizer':
-        vis_cfg = dict(type='UAVLocalVisualizer')
-    vis_cfg['name'] = f'browse_dataset_{os.getpid()}_{id(cfg)}'
-    vis_cfg.pop('vis_backends', None)
-    return VISUALIZERS.build(vis_cfg)
+    from srcf_uav.visualization import build_uav_visualizer
+    return build_uav_visualizer(cfg, f'browse_dataset_{os.getpid()}_{id(cfg)}')
 
 
 def main(argv=None):

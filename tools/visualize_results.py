@@ -130,15 +130,8 @@ def build_detector(cfg: Config, checkpoint: str, device: str):
 
 
 def build_visualizer(cfg: Config):
-    """A ``UAVLocalVisualizer`` from the config's ``visualizer`` (its range, resolution,
-    style), without backends."""
-    from mmdet3d.registry import VISUALIZERS
-    vis_cfg = copy.deepcopy(cfg.get('visualizer', None) or {})
-    if vis_cfg.get('type') != 'UAVLocalVisualizer':
-        vis_cfg = dict(type='UAVLocalVisualizer')
-    vis_cfg['name'] = f'visualize_results_{os.getpid()}_{id(cfg)}'
-    vis_cfg.pop('vis_backends', None)
-    return VISUALIZERS.build(vis_cfg)
+    from srcf_uav.visualization import build_uav_visualizer
+    return build_uav_visualizer(cfg, f'visualize_results_{os.getpid()}_{id(cfg)}')
 
 
 def method_colors(names: Sequence[str], overrides: Sequence[str] = ()) -> Dict[str, tuple]:

@@ -6,7 +6,6 @@ GT comes from the data samples' ``eval_ann_info`` (the dataset in test mode with
 from their metainfo (the pipeline's ``meta_keys``). The scores are those of
 ``uav_detection_eval`` (nuscenes-devkit's matching and functions on arrays).
 """
-import json
 import logging
 import os
 import os.path as osp
@@ -18,6 +17,8 @@ import torch
 from mmengine.evaluator import BaseMetric
 from mmengine.logging import MMLogger, print_log
 from mmdet3d.registry import METRICS
+
+from data_converters.recording import write_json
 
 from .uav_detection_eval import (BOX_DIM, DIST_MODES, TP_METRICS, box_ranges, evaluate_class,
                                  nds, split_by_class)
@@ -252,8 +253,7 @@ class UAVMetric(BaseMetric):
             return None
         os.makedirs(out_dir, exist_ok=True)
         path = osp.join(out_dir, self.json_name)
-        with open(path, 'w') as f:
-            json.dump(report, f, indent=1, default=_json_default)
+        write_json(path, report)
         self.last_json_path = path
         return path
 
@@ -261,14 +261,6 @@ class UAVMetric(BaseMetric):
 def _summary(row: dict) -> dict:
     keys = ['mAP', 'NDS', 'num_samples', 'num_gt', 'num_pred'] + list(TP_METRICS.values())
     return {k: row[k] for k in keys}
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f'not JSON serialisable: {type(o).__name__}')
 
 
 def format_table_i(rows: List[dict]) -> str:

@@ -326,3 +326,16 @@ class UAVLocalVisualizer(Det3DLocalVisualizer):
         else:
             self.add_image(name, fig, step)
         return fig
+
+
+def build_uav_visualizer(cfg, name: str) -> 'UAVLocalVisualizer':
+    """A ``UAVLocalVisualizer`` from the config's ``visualizer`` (its range, resolution and
+    style; a default one if the config has another type), without backends, under the
+    unique instance ``name`` (mmengine keeps visualizers by name)."""
+    import copy
+    vis_cfg = copy.deepcopy(cfg.get('visualizer', None) or {})
+    if vis_cfg.get('type') != 'UAVLocalVisualizer':
+        vis_cfg = dict(type='UAVLocalVisualizer')
+    vis_cfg['name'] = name
+    vis_cfg.pop('vis_backends', None)
+    return VISUALIZERS.build(vis_cfg)
