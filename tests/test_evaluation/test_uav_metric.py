@@ -54,7 +54,10 @@ def _metric(tmp_path, **kw):
     return m
 
 
-def test_metric_matches_core_and_writes_json(tmp_path, capsys):
+def test_metric_matches_core_and_writes_json(tmp_path, monkeypatch):
+    from srcf_uav.evaluation import uav_metric
+    logged = []
+    monkeypatch.setattr(uav_metric, 'print_log', lambda msg, logger=None: logged.append(msg))
     data = _dataset()
     m = _metric(tmp_path)
     m.process({}, data)
@@ -71,7 +74,7 @@ def test_metric_matches_core_and_writes_json(tmp_path, capsys):
     report = json.loads((tmp_path / 'uav_metric.json').read_text())
     assert report['overall']['num_gt'] == 16 and report['overall']['num_samples'] == 16
     assert set(report['breakdown']) == {'drone_model', 'lighting', 'scene', 'range'}
-    printed = capsys.readouterr().out
+    printed = '\n'.join(logged)
     assert 'SRCF-UAV-test' in printed and 'mAP(%)' in printed and '[lighting]' in printed
 
 
