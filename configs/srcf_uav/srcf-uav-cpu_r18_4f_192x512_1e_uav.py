@@ -92,5 +92,8 @@ param_scheduler = [
     dict(type='CosineAnnealingLR', T_max=max_epochs, eta_min_ratio=1e-3, by_epoch=True,
          begin=0, end=max_epochs, convert_to_iter_based=True),
 ]
-train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=1000)
+# mmengine validates at the last epoch whatever val_interval is; val_begin past the end
+# leaves validation to `mim test` (the main job tests right after training)
+train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_begin=max_epochs + 1,
+                 val_interval=1)
 default_hooks = dict(logger=dict(interval=10))

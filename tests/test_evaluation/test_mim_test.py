@@ -44,4 +44,7 @@ def test_mim_test_prints_table_i_and_writes_json(tmp_path):
     report = json.load(open(reports[0]))
     assert report['overall']['num_samples'] == 3
     assert report['overall']['num_gt'] == 3
-    assert 0.0 <= report['overall']['mAP'] <= 1.0
+    # the conditions reach the metric through the pipeline's meta_keys
+    assert set(report['breakdown']['drone_model']) == {'mavic3e'}
+    assert 'unknown' not in report['breakdown']['lighting']
+    assert 'unknown' not in report['breakdown']['scene']

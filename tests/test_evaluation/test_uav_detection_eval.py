@@ -64,9 +64,16 @@ def _devkit_boxes(samples, which):
     return eb
 
 
-@pytest.mark.parametrize('seed', [0, 1, 2, 3])
+@pytest.mark.parametrize('seed', [0, 1, 2, 3, 4])
 def test_parity_with_nuscenes_devkit(seed):
     samples = _scene(seed)
+    if seed == 4:
+        # NaN velocities (a model without them) and a sample with GT but no prediction
+        for s in list(samples.values())[::2]:
+            s.pred[:, 7:9] = np.nan
+        first = next(iter(samples.values()))
+        first.gt = np.concatenate([first.gt, _box(np.random.default_rng(9), [3, 20, 5])[None]])
+        samples['nopred'] = SampleData(first.gt[-1:], np.zeros((0, 9)), np.zeros(0))
     gt, pred = _devkit_boxes(samples, 'gt'), _devkit_boxes(samples, 'pred')
     assert sum(len(s.gt) for s in samples.values()) > 5
     for th in THRESHOLDS:

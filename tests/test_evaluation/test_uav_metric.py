@@ -85,19 +85,48 @@ def test_gravity_centre_from_bottom_centre():
 
 def test_breakdowns_add_up(tmp_path):
     data = _dataset(seed=1, n=24)
-    m = _metric(tmp_path, range_bands=(0, 10, 20, 30, 40))
+    far = [[0.0, 45.0, 2.0, 0.4, 0.4, 0.2, 0.0, 0.0, 0.0]]
+    data.append(_sample('far', far, far, [0.5], lighting='night'))   # beyond the last band
+    day_night = dict(key='lighting', groups=dict(daytime=['sunny', 'cloudy'], night=['night']))
+    m = _metric(tmp_path, range_bands=(0, 10, 20, 30, 40),
+                merged_breakdown=dict(day_night=day_night))
     m.process({}, data)
     m.evaluate(len(data))
     rep = m.last_report
     total = rep['overall']
+    assert total['num_samples'] == 25 and total['num_gt'] == 25
     for group in ('drone_model', 'lighting', 'scene'):
         rows = rep['breakdown'][group].values()
         assert sum(r['num_samples'] for r in rows) == total['num_samples']
         assert sum(r['num_gt'] for r in rows) == total['num_gt']
         assert sum(r['num_pred'] for r in rows) == total['num_pred']
     assert set(rep['breakdown']['lighting']) == {'sunny', 'cloudy', 'night'}
-    bands = rep['breakdown']['range'].values()
-    assert sum(r['num_gt'] for r in bands) == total['num_gt']     # bands cover 0-40 m
+    bands = rep['breakdown']['range']
+    assert sum(r['num_gt'] for r in bands.values()) == total['num_gt']
+    assert bands['outside']['num_gt'] == 1 and bands['outside']['mAP'] is None
+    assert rep['breakdown']['day_night']['night']['num_samples'] == \
+        rep['breakdown']['lighting']['night']['num_samples']
+    assert sum(r['num_gt'] for r in rep['breakdown']['day_night'].values()) == total['num_gt']
+
+
+def test_band_without_gt_has_no_scores(tmp_path):
+    near = [[0.0, 5.0, 2.0, 0.4, 0.4, 0.2, 0.0, 0.0, 0.0]]
+    m = _metric(tmp_path, range_bands=(0, 10, 20))
+    m.process({}, [_sample('a', near, near, [0.9])])
+    out = m.evaluate(1)
+    band = m.last_report['breakdown']['range']['10-20m']
+    assert band['num_gt'] == 0 and band['mAP'] is None and band['ATE'] is None
+    assert 'UAV/range/10-20m/mAP' not in out
+    assert out['UAV/range/0-10m/mAP'] == pytest.approx(1.0)
+
+
+def test_repeated_tokens_stay_apart(tmp_path):
+    near = [[0.0, 5.0, 2.0, 0.4, 0.4, 0.2, 0.0, 0.0, 0.0]]
+    m = _metric(tmp_path)
+    m.process({}, [_sample('same', near, near, [0.9]), _sample('same', near, [], [])])
+    out = m.evaluate(2)
+    assert m.last_report['overall']['num_gt'] == 2
+    assert out['UAV/AP@4m'] < 1.0          # the second sample's GT is a miss, not lost
 
 
 def test_range_filter_and_max_boxes(tmp_path):

@@ -83,7 +83,9 @@ def centre_distances(pred: np.ndarray, gt: np.ndarray, mode: str = 'bev') -> np.
         raise ValueError(f'distance mode {mode!r} is not one of {DIST_MODES}')
     dims = 2 if mode == 'bev' else 3
     diff = pred[:, None, :dims].astype(np.float64) - gt[None, :, :dims].astype(np.float64)
-    return np.linalg.norm(diff, axis=-1)
+    d = np.linalg.norm(diff, axis=-1)
+    # a NaN centre never matches (the devkit's `<` comparison skips it; argmin would not)
+    return np.where(np.isnan(d), np.inf, d)
 
 
 def _trans_err(gt: PlainBox, pred: PlainBox, mode: str) -> float:
@@ -197,20 +199,23 @@ def evaluate_class(samples: Dict[str, SampleData], dist_ths: Sequence[float],
 
 def nds(m_ap: float, tp_errors: Dict[str, float], map_weight: float) -> float:
     """nuScenes detection score over the given TP errors: ``(w mAP + sum(1 - min(1, e)))
-    / (w + n)`` (the devkit's formula with w = 5 and its five TP metrics)."""
+    / (w + n)`` (the devkit's formula with w = 5; its five TP errors end with the attribute
+    error, which UAVMetric replaces by AHE)."""
     scores = [max(0.0, 1.0 - float(e)) for e in tp_errors.values()]
     return float((map_weight * m_ap + sum(scores)) / (map_weight + len(scores)))
 
 
 def split_by_class(records: List[dict], num_classes: int) -> List[Dict[str, SampleData]]:
-    """Per-sample records (``token``, ``gt`` (G, 9), ``gt_labels`` (G,), ``pred`` (P, 9),
-    ``scores`` (P,), ``labels`` (P,)) -> one ``{token: SampleData}`` per class."""
+    """Per-sample records (``gt`` (G, 9), ``gt_labels`` (G,), ``pred`` (P, 9),
+    ``scores`` (P,), ``labels`` (P,)) -> one ``{key: SampleData}`` per class, keyed by
+    position (and ``token``), so that samples with a repeated or missing token stay apart."""
     out = []
     for c in range(num_classes):
         per = {}
-        for r in records:
+        for i, r in enumerate(records):
             g, p = r['gt_labels'] == c, r['labels'] == c
-            per[r['token']] = SampleData(gt=r['gt'][g], pred=r['pred'][p], scores=r['scores'][p])
+            key = f'{i}:{r.get("token")}'
+            per[key] = SampleData(gt=r['gt'][g], pred=r['pred'][p], scores=r['scores'][p])
         out.append(per)
     return out
 

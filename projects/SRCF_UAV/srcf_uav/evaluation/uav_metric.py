@@ -20,8 +20,8 @@ from mmdet3d.registry import METRICS
 
 from data_converters.recording import write_json
 
-from .uav_detection_eval import (BOX_DIM, DIST_MODES, TP_METRICS, box_ranges, evaluate_class,
-                                 nds, split_by_class)
+from .uav_detection_eval import (BOX_DIM, DIST_MODES, TP_METRICS, evaluate_class,
+                                 filter_by_range, nds, split_by_class)
 
 #: sample-level conditions the breakdown can group by (metainfo keys)
 SAMPLE_CONDITIONS = ('drone_model', 'lighting', 'scene')
@@ -69,6 +69,9 @@ class UAVMetric(BaseMetric):
         breakdown (Sequence[str]): groups for the Table V breakdown: any of
             ``SAMPLE_CONDITIONS`` and ``'range'``.
         range_bands (Sequence[float]): band edges (m) of the ``'range'`` breakdown.
+        merged_breakdown (dict, optional): extra groups that merge a condition's values,
+            ``name -> dict(key=<condition>, groups=dict(label=[values]))``, e.g. the paper's
+            Daytime / Night from ``lighting``.
         nds_map_weight (float): weight of mAP in the NDS-style summary.
         table_row (dict): ``method``, ``modality``, ``backbone`` of the printed Table I row.
         out_dir (str, optional): where ``<json_name>`` is written; None: beside the log
@@ -90,6 +93,7 @@ class UAVMetric(BaseMetric):
                  max_boxes_per_sample: int = 500,
                  breakdown: Sequence[str] = ('drone_model', 'lighting', 'scene', 'range'),
                  range_bands: Sequence[float] = (0.0, 10.0, 20.0, 30.0, 40.0),
+                 merged_breakdown: Optional[dict] = None,
                  nds_map_weight: float = 5.0,
                  table_row: Optional[dict] = None,
                  out_dir: Optional[str] = None,
@@ -116,6 +120,12 @@ class UAVMetric(BaseMetric):
         self.max_boxes_per_sample = int(max_boxes_per_sample)
         self.breakdown = list(breakdown)
         self.range_bands = [float(b) for b in range_bands]
+        self.merged_breakdown = dict(merged_breakdown or {})
+        for name, m in self.merged_breakdown.items():
+            if m.get('key') not in SAMPLE_CONDITIONS or not isinstance(m.get('groups'), dict):
+                raise ValueError(f'UAVMetric: merged_breakdown[{name!r}] needs key (one of '
+                                 f'{SAMPLE_CONDITIONS}) and groups (label -> values), got {m}')
+        self._missing_conditions = set()
         self.nds_map_weight = float(nds_map_weight)
         self.table_row = dict(method='SRCF-UAV', modality='Img+Rad', backbone='')
         self.table_row.update(table_row or {})
@@ -146,45 +156,51 @@ class UAVMetric(BaseMetric):
                        labels=_np(pred['labels_3d']).astype(np.int64)[kept],
                        dropped=int(len(order) - len(kept)))
             for key in SAMPLE_CONDITIONS:
+                if key not in ds and key not in self._missing_conditions:
+                    self._missing_conditions.add(key)
+                    print_log(f'UAVMetric: sample {token!r} has no {key!r} in its metainfo '
+                              f'(add it to the pipeline\'s meta_keys); its {key} breakdown '
+                              f'row is "unknown"', logger='current', level=logging.WARNING)
                 rec[key] = str(ds.get(key, 'unknown'))
             self.results.append(rec)
 
     # ------------------------------------------------------------------ compute
-    def _range_masks(self, rec: dict, lo: float, hi: Optional[float]):
-        g = box_ranges(rec['gt'], self.range_dims)
-        p = box_ranges(rec['pred'], self.range_dims)
-        in_g, in_p = g >= lo, p >= lo
-        if hi is not None:
-            in_g &= g < hi
-            in_p &= p < hi
-        return in_g, in_p
-
     def _select(self, records: List[dict], lo: float, hi: Optional[float]) -> List[dict]:
+        """``records`` with only the GT (G', 9) and predictions (P', 9) whose centre range
+        is in ``[lo, hi)`` (each by its own centre, as nuScenes' range filter)."""
         out = []
         for r in records:
-            mg, mp = self._range_masks(r, lo, hi)
+            mg = filter_by_range(r['gt'], lo, hi, self.range_dims)
+            mp = filter_by_range(r['pred'], lo, hi, self.range_dims)
             out.append(dict(r, gt=r['gt'][mg], gt_labels=r['gt_labels'][mg], pred=r['pred'][mp],
                             scores=r['scores'][mp], labels=r['labels'][mp]))
         return out
 
     def score(self, records: List[dict]) -> dict:
         """Scores of ``records`` (already range-filtered): mAP, AP per threshold, TP
-        errors (mean over classes with GT), NDS, counts, per-class details."""
+        errors, NDS, counts, per-class details. Means run over the classes with GT (the
+        devkit: over all classes; the same for the one ``uav`` class); without any GT the
+        scores are None (nothing to score), not the devkit's no-prediction values."""
         classes = list((self.dataset_meta or {}).get('classes', ['uav']))
         per_class = OrderedDict()
         for name, samples in zip(classes, split_by_class(records, len(classes))):
             per_class[name] = evaluate_class(samples, self.dist_thresholds,
                                              self.tp_dist_threshold, self.min_recall,
                                              self.min_precision, self.dist_mode)
-        with_gt = [c for c in per_class.values() if c['num_gt'] > 0] or list(per_class.values())
-        out = dict(mAP=float(np.mean([c['mAP'] for c in with_gt])))
-        for th in self.dist_thresholds:
-            out[f'AP@{th:g}m'] = float(np.mean([c['ap'][th] for c in with_gt]))
-        for short in TP_METRICS.values():
-            out[short] = float(np.mean([c[short] for c in with_gt]))
-        out['NDS'] = nds(out['mAP'], {k: out[k] for k in TP_METRICS.values()},
-                         self.nds_map_weight)
-        out['num_samples'] = len(records)
+        with_gt = [c for c in per_class.values() if c['num_gt'] > 0]
+        keys = ['mAP', 'NDS'] + [f'AP@{th:g}m' for th in self.dist_thresholds] + list(
+            TP_METRICS.values())
+        out = dict.fromkeys(keys)
+        if with_gt:
+            out['mAP'] = float(np.mean([c['mAP'] for c in with_gt]))
+            for th in self.dist_thresholds:
+                out[f'AP@{th:g}m'] = float(np.mean([c['ap'][th] for c in with_gt]))
+            for short in TP_METRICS.values():
+                out[short] = float(np.mean([c[short] for c in with_gt]))
+            out['NDS'] = nds(out['mAP'], {k: out[k] for k in TP_METRICS.values()},
+                             self.nds_map_weight)
+        out['num_samples'] = int(sum(len(r['gt']) > 0 for r in records))
+        out['num_samples_total'] = len(records)
         out['num_gt'] = int(sum(len(r['gt']) for r in records))
         out['num_pred'] = int(sum(len(r['scores']) for r in records))
         out['per_class'] = per_class
@@ -199,7 +215,7 @@ class UAVMetric(BaseMetric):
         overall['dropped_predictions'] = int(sum(r['dropped'] for r in results))
         overall['out_of_range_gt'] = int(sum(len(r['gt']) for r in results)) - overall['num_gt']
         groups = OrderedDict()
-        for group in self.breakdown:
+        for group in list(self.breakdown) + list(self.merged_breakdown):
             groups[group] = self._breakdown(group, filtered)
         report = dict(config=self._config(), overall=overall, breakdown=groups)
         self.last_report = report
@@ -218,18 +234,30 @@ class UAVMetric(BaseMetric):
         for group, rows in groups.items():
             for value, row in rows.items():
                 for key in ('mAP', 'ATE', 'AVE', 'AHE'):
-                    metrics[f'{group}/{value}/{key}'] = row[key]
+                    if row.get(key) is not None:
+                        metrics[f'{group}/{value}/{key}'] = row[key]
         return metrics
 
     def _breakdown(self, group: str, records: List[dict]) -> Dict[str, dict]:
-        """Scores per value of ``group``: samples split by a sample condition, or GT and
-        predictions split by range band (the bands partition [first edge, last edge))."""
+        """Scores per value of ``group``: samples split by a sample condition (or by the
+        merged values of a ``merged_breakdown`` group), or GT and predictions split by
+        range band; GT outside every band is the row ``outside`` (counts only)."""
         rows = OrderedDict()
         if group == RANGE_GROUP:
             edges = self.range_bands
             for a, b in zip(edges[:-1], edges[1:]):
-                row = self.score(self._select(records, a, b))
-                rows[f'{a:g}-{b:g}m'] = _summary(row)
+                rows[f'{a:g}-{b:g}m'] = _summary(self.score(self._select(records, a, b)))
+            n_in = sum(r['num_gt'] for r in rows.values())
+            n_all = int(sum(len(r['gt']) for r in records))
+            rows['outside'] = dict(dict.fromkeys(_SUMMARY_KEYS), num_gt=n_all - n_in,
+                                   num_samples=None, num_pred=None)
+            return rows
+        if group in self.merged_breakdown:
+            m = self.merged_breakdown[group]
+            for label, values in m['groups'].items():
+                values = set(map(str, values))
+                rows[label] = _summary(self.score([r for r in records
+                                                   if r[m['key']] in values]))
             return rows
         for value in sorted({r[group] for r in records}):
             rows[value] = _summary(self.score([r for r in records if r[group] == value]))
@@ -241,7 +269,8 @@ class UAVMetric(BaseMetric):
                     min_precision=self.min_precision, dist_mode=self.dist_mode,
                     max_range=self.max_range, range_dims=self.range_dims,
                     max_boxes_per_sample=self.max_boxes_per_sample,
-                    range_bands=self.range_bands, table_row=self.table_row)
+                    range_bands=self.range_bands, merged_breakdown=self.merged_breakdown,
+                    table_row=self.table_row)
 
     def _write_json(self, report: dict, logger) -> Optional[str]:
         out_dir = self.out_dir
@@ -258,9 +287,16 @@ class UAVMetric(BaseMetric):
         return path
 
 
+_SUMMARY_KEYS = ['mAP', 'NDS', 'num_samples', 'num_gt', 'num_pred'] + list(TP_METRICS.values())
+
+
 def _summary(row: dict) -> dict:
-    keys = ['mAP', 'NDS', 'num_samples', 'num_gt', 'num_pred'] + list(TP_METRICS.values())
-    return {k: row[k] for k in keys}
+    return {k: row[k] for k in _SUMMARY_KEYS}
+
+
+def _fmt(v, spec: str, width: int) -> str:
+    """``v`` formatted, or ``-`` for None (a row without GT)."""
+    return f'{"-":>{width}}' if v is None else f'{v:>{width}{spec}}'
 
 
 def format_table_i(rows: List[dict]) -> str:
@@ -271,10 +307,11 @@ def format_table_i(rows: List[dict]) -> str:
             + ' '.join(f'{k:>6}' for k in TABLE_I_ERRORS) + f" {'NDS':>6}")
     lines = [head, '-' * len(head)]
     for r in rows:
+        m_ap = None if r['mAP'] is None else 100 * r['mAP']
         lines.append(f"{r.get('method', ''):<{w}} {r.get('modality', ''):<9} "
-                     f"{r.get('backbone', ''):<9} {100 * r['mAP']:>7.2f} "
-                     + ' '.join(f'{r[k]:>6.3f}' for k in TABLE_I_ERRORS)
-                     + f" {r['NDS']:>6.3f}")
+                     f"{r.get('backbone', ''):<9} {_fmt(m_ap, '.2f', 7)} "
+                     + ' '.join(_fmt(r[k], '.3f', 6) for k in TABLE_I_ERRORS)
+                     + f" {_fmt(r['NDS'], '.3f', 6)}")
     return '\n'.join(lines)
 
 
@@ -286,9 +323,10 @@ def format_breakdown(groups: Dict[str, Dict[str, dict]]) -> str:
     for group, rows in groups.items():
         lines.append(f'[{group}]')
         for value, r in rows.items():
-            lines.append(f"  {value:<20} {r['num_samples']:>7} {r['num_gt']:>6} "
-                         f"{100 * r['mAP']:>7.2f} {r['ATE']:>6.3f} {r['AVE']:>6.3f} "
-                         f"{r['AHE']:>6.3f}")
+            m_ap = None if r['mAP'] is None else 100 * r['mAP']
+            lines.append(f"  {value:<20} {_fmt(r['num_samples'], 'd', 7)} "
+                         f"{_fmt(r['num_gt'], 'd', 6)} {_fmt(m_ap, '.2f', 7)} "
+                         + ' '.join(_fmt(r[k], '.3f', 6) for k in ('ATE', 'AVE', 'AHE')))
     return '\n'.join(lines)
 
 
