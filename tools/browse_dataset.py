@@ -81,7 +81,7 @@ def main(argv=None):
         lidar2img = meta['lidar2img']
         lidar2img = lidar2img[0] if getattr(lidar2img, 'ndim', 2) == 3 else lidar2img
         img, bev = vis.draw_uav_sample(
-            vis._key_image(item['inputs']), lidar2img,
+            vis.key_image(item['inputs']), lidar2img,
             gt_boxes=sample.gt_instances_3d.get('bboxes_3d'),
             radar_points=item['inputs'].get('points'))
         stem = osp.join(args.out_dir, f'{idx:05d}_{meta.get("token", idx)}')

@@ -286,7 +286,7 @@ def main(argv=None) -> List[dict]:
         items = {id(d): d[idx] for d in ds_of}
         main_item = items[id(main_ds)]
         info = main_ds.get_data_info(idx)
-        key_img = vis._key_image(main_item['inputs'])   # before the model's normalisation
+        key_img = vis.key_image(main_item['inputs'])   # before the model's normalisation
         gt = info['eval_ann_info']['gt_bboxes_3d']
         preds, kept = {}, {}
         for name, model, ds in zip(names, models, ds_of):

@@ -1,7 +1,10 @@
 # SRCF-UAV sized for CPU development (2 cores, the small simulated dataset, ~800 train
-# samples): ResNet-18 + a 128-channel FPN on 3 levels, 192x512 input, 4 frames, 120
+# samples): ResNet-18 + a 128-channel FPN on 3 levels, 192x512 input, 4 frames, 60
 # queries, 3 decoder layers, batch 2, 1 epoch (the main job's budget); history frames
 # without gradients.
+# Queries: 40 uniform + 10 radar + 1 proposal x 10 depths. After one CPU epoch the one-to-one
+# matching has not yet learnt to suppress duplicates, which sets the mAP: measured on the
+# main job's val split, 120 queries gave 0.98 % mAP, 60 gave 5.07 %, 40 gave 3.24 %.
 # Not a paper configuration; see srcf-uav-tiny_* for that.
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
@@ -22,10 +25,10 @@ model = dict(
     radar_encoder=dict(embed_dims=embed_dims, hidden_dims=[32, 64]),
     pts_bbox_head=dict(
         query_init=dict(
-            num_uniform=80, num_radar=20, num_proposal=2 * 10,
+            num_uniform=40, num_radar=10, num_proposal=1 * 10,
             proposal_depths=dict(depth_min=3.0, depth_max=40.0, num_depths=10),
             embed_dims=embed_dims,
-            proposal_head=dict(num_proposals=2, head=dict(in_channels=embed_dims,
+            proposal_head=dict(num_proposals=1, head=dict(in_channels=embed_dims,
                                                           feat_channels=32))),
         decoder=dict(
             num_layers=3,

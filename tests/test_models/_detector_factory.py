@@ -108,6 +108,7 @@ def small_model_cfg(**head_overrides):
     qi = model.pts_bbox_head.query_init
     qi.num_uniform, qi.num_radar = 24, 8
     qi.num_proposal = 2 * 4
+    qi.proposal_head.num_proposals = 2
     qi.proposal_depths = dict(depth_min=3.0, depth_max=30.0, num_depths=4)
     model.pts_bbox_head.decoder.num_layers = 2
     for k, v in head_overrides.items():

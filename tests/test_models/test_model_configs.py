@@ -40,7 +40,13 @@ def test_config_parses(path):
     if 'init-rayformer' in name:
         assert qi.proposal_mode == 'bev' and qi.num_radar == 0
     q = qi.num_uniform + qi.num_radar + qi.num_proposal
-    if name.startswith('sparsebev'):
+    if name.startswith('sparsebev') and 'cpu' in name:
+        # the CPU baseline keeps the paper's 1.5x ratio to SRCF-UAV's query count
+        srcf = Config.fromfile(osp.join(ROOT, 'configs', 'srcf_uav',
+                                        'srcf-uav-cpu_r18_4f_192x512_1e_uav.py'))
+        sq = srcf.model.pts_bbox_head.query_init
+        assert q == 1.5 * (sq.num_uniform + sq.num_radar + sq.num_proposal)
+    elif name.startswith('sparsebev'):
         assert q == 900                        # SparseBEV's published query count
     elif 'tiny' in name or 'small' in name:
         # every SRCF-UAV row (full model and each ablation) keeps the same Q

@@ -12,7 +12,7 @@ def test_builds_from_cpu_config():
     cfg = Config.fromfile(CPU_CONFIG)
     model = build_model(cfg.model)
     assert model.radar_encoder is not None and model.stop_prev_grad
-    assert model.pts_bbox_head.query_init.num_queries == 120
+    assert model.pts_bbox_head.query_init.num_queries == 60
     assert model.pts_bbox_head.decoder.num_layers == 3
 
 

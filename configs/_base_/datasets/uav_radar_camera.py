@@ -99,6 +99,9 @@ val_evaluator = dict(
     min_recall=0.1, min_precision=0.1, dist_mode='bev', max_range=None, range_dims=3,
     max_boxes_per_sample=500, breakdown=('drone_model', 'lighting', 'scene', 'range'),
     range_bands=(0.0, 10.0, 20.0, 30.0, 40.0),
+    # Table V's Daytime / Night rows (the simulator's dusk is counted as daytime)
+    merged_breakdown=dict(day_night=dict(key='lighting', groups=dict(
+        daytime=('sunny', 'cloudy', 'dusk'), night=('night',)))),
     table_row=dict(method='SRCF-UAV', modality='Img+Rad', backbone=''))
 test_evaluator = val_evaluator
 

@@ -277,7 +277,7 @@ class UAVLocalVisualizer(Det3DLocalVisualizer):
         return draw_uav_sample(img, lidar2img, gt_boxes, pred_boxes, radar_points,
                                methods=methods, **kwargs)
 
-    def _key_image(self, data_input: dict) -> Optional[np.ndarray]:
+    def key_image(self, data_input: dict) -> Optional[np.ndarray]:
         imgs = data_input.get('img')
         if imgs is None:
             return None
@@ -315,7 +315,7 @@ class UAVLocalVisualizer(Det3DLocalVisualizer):
             if 'bboxes_3d' in p:
                 keep = (p.scores_3d >= pred_score_thr) if 'scores_3d' in p else None
                 pred = p.bboxes_3d[keep] if keep is not None else p.bboxes_3d
-        img, bev = self.draw_uav_sample(self._key_image(data_input), lidar2img, gt, pred,
+        img, bev = self.draw_uav_sample(self.key_image(data_input), lidar2img, gt, pred,
                                         data_input.get('points'))
         fig = stack_panels(img, bev)
         self.set_image(fig)
