@@ -6,6 +6,7 @@ model = dict(pts_bbox_head=dict(decoder=dict(layer_cfg=dict(
     fusion=dict(_delete_=True, type='RadarCrossAttentionFusion', embed_dims=256,
                 num_heads=8, dropout=0.1, pc_range={{_base_.point_cloud_range}})))))
 
-_table_row = dict(method='SRCF-UAV-tiny Conventional cross attention (T.VI)', modality='Img+Rad', backbone='R-50')
+_table_row = dict(method='SRCF-UAV-tiny Conventional cross attention (T.VI)',
+                  modality='Img+Rad', backbone='R-50')
 val_evaluator = dict(table_row=_table_row)
 test_evaluator = dict(table_row=_table_row)

@@ -5,6 +5,7 @@ model = dict(pts_bbox_head=dict(decoder=dict(layer_cfg=dict(
     fusion=dict(_delete_=True, type='RARFusion', embed_dims=256, num_points=32,
                 dropout=0.1)))))
 
-_table_row = dict(method='SRCF-UAV-tiny RAR (T.VI)', modality='Img+Rad', backbone='R-50')
+_table_row = dict(method='SRCF-UAV-tiny RAR (T.VI)',
+                  modality='Img+Rad', backbone='R-50')
 val_evaluator = dict(table_row=_table_row)
 test_evaluator = dict(table_row=_table_row)

@@ -6,6 +6,7 @@ model = dict(pts_bbox_head=dict(
     query_init=dict(num_uniform={{_base_.num_uniform_wo_radar}}, num_radar=0,
                     num_proposal={{_base_.num_proposal}}, proposal_mode='3d')))
 
-_table_row = dict(method='SRCF-UAV-tiny 2D image proposal initialization (T.VI)', modality='Img+Rad', backbone='R-50')
+_table_row = dict(method='SRCF-UAV-tiny 2D image proposal initialization (T.VI)',
+                  modality='Img+Rad', backbone='R-50')
 val_evaluator = dict(table_row=_table_row)
 test_evaluator = dict(table_row=_table_row)

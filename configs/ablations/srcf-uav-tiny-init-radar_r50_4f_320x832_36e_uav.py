@@ -6,6 +6,7 @@ model = dict(pts_bbox_head=dict(
     query_init=dict(num_uniform={{_base_.num_uniform_wo_proposal}}, num_radar={{_base_.num_radar}},
                     num_proposal=0, proposal_head=None)))
 
-_table_row = dict(method='SRCF-UAV-tiny Radar-based initialization (T.VI)', modality='Img+Rad', backbone='R-50')
+_table_row = dict(method='SRCF-UAV-tiny Radar-based initialization (T.VI)',
+                  modality='Img+Rad', backbone='R-50')
 val_evaluator = dict(table_row=_table_row)
 test_evaluator = dict(table_row=_table_row)

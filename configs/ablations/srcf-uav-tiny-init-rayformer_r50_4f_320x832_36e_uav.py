@@ -7,6 +7,7 @@ model = dict(pts_bbox_head=dict(
     query_init=dict(num_uniform={{_base_.num_uniform_wo_radar}}, num_radar=0,
                     num_proposal={{_base_.num_proposal}}, proposal_mode='bev')))
 
-_table_row = dict(method='SRCF-UAV-tiny RayFormer initialization (T.VI)', modality='Img+Rad', backbone='R-50')
+_table_row = dict(method='SRCF-UAV-tiny RayFormer initialization (T.VI)',
+                  modality='Img+Rad', backbone='R-50')
 val_evaluator = dict(table_row=_table_row)
 test_evaluator = dict(table_row=_table_row)
