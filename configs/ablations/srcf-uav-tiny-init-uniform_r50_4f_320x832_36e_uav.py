@@ -2,7 +2,8 @@
 _base_ = ['../srcf_uav/srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 model = dict(pts_bbox_head=dict(
-    query_init=dict(num_uniform={{_base_.num_queries}}, num_radar=0, num_proposal=0, proposal_head=None)))
+    query_init=dict(num_uniform={{_base_.num_queries}}, num_radar=0, num_proposal=0,
+                    proposal_head=None)))
 
 _table_row = dict(method='SRCF-UAV-tiny Uniform initialization (T.VI)',
                   modality='Img+Rad', backbone='R-50')
