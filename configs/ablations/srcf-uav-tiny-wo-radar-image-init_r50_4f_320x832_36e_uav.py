@@ -1,10 +1,7 @@
 # Table IV "w/o Radar+Image Init" (= Table VI "Uniform initialization"): the full model
 # with uniform BEV queries only (same total count, num_queries), no proposal network.
-_base_ = ['../srcf_uav/srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
-
-model = dict(pts_bbox_head=dict(
-    query_init=dict(num_uniform={{_base_.num_queries}}, num_radar=0, num_proposal=0,
-                    proposal_head=None)))
+# The same model as the Table VI row; only the printed row's name differs.
+_base_ = ['./srcf-uav-tiny-init-uniform_r50_4f_320x832_36e_uav.py']
 
 _table_row = dict(method='SRCF-UAV-tiny w/o Radar+Image Init (T.IV)',
                   modality='Img+Rad', backbone='R-50')
