@@ -378,15 +378,10 @@ def test_short_recording_still_reaches_every_split(tmp_path):
     assert all(len(d[s]['data_list']) > 0 for s in uc.SPLITS)
 
 
-def test_dataset_stats_tool_counts_what_the_converter_counts(converted):
+def test_dataset_stats_tool_counts_what_the_converter_counts(converted, load_tool):
     """tools/dataset_stats.py: per-sweep drone points add up to the instances'
     ``num_radar_pts`` (same box test, the converter's margin by default)."""
-    import importlib.util
-    from pathlib import Path
-    path = Path(__file__).resolve().parents[2] / 'tools' / 'dataset_stats.py'
-    spec = importlib.util.spec_from_file_location('dataset_stats', path)
-    stats = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(stats)
+    stats = load_tool('dataset_stats')
     truth, out, _, samples = converted
     files = [str(out / f'uav_infos_{s}.pkl') for s in uc.SPLITS]
     pts, pix = stats.collect(files, [0.0, 10.0, 20.0, 40.0])

@@ -1,5 +1,4 @@
 """Image + BEV drawing, the registered visualiser, and tools/browse_dataset.py."""
-import importlib.util
 import os
 import os.path as osp
 import sys
@@ -100,20 +99,12 @@ def test_visualizer_add_datasample_and_empty(tmp_path):
     assert bev.ndim == 3
 
 
-def _browse_module():
-    spec = importlib.util.spec_from_file_location(
-        'browse_dataset', osp.join(REPO, 'tools', 'browse_dataset.py'))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_browse_dataset_writes_pngs(tmp_path):
+def test_browse_dataset_writes_pngs(tmp_path, load_tool):
     root = tmp_path / 'data'
     make_fake_data_root(root, num_samples=2)
     out_dir = tmp_path / 'browse'
     cfg = osp.join(REPO, 'configs', '_base_', 'datasets', 'uav_radar_camera.py')
-    written = _browse_module().main([
+    written = load_tool('browse_dataset').main([
         cfg, '--split', 'train', '--out-dir', str(out_dir), '--num', '2', '--cfg-options',
         f'train_dataloader.dataset.data_root={root}/'])
     assert len(written) == 4 and sorted(os.listdir(out_dir)) == sorted(

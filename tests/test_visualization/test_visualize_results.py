@@ -5,7 +5,6 @@ known track), the small SRCF-UAV of tests/test_models/_detector_factory.py saved
 untrained checkpoints, and the tool's ``main`` run on them: with the real models, and
 with hand-placed predictions (``predict`` replaced) to check where each colour lands.
 """
-import importlib.util
 import itertools
 import json
 import os.path as osp
@@ -41,14 +40,6 @@ OTHER_COLOR = METHOD_COLORS[1]   # the second method's default colour (Fig. 6's 
 # by NET_W / SRC_W, then the centred crop of the NET_H rows
 SCALE = NET_W / SRC_W
 CROP_Y = (round(SRC_H * SCALE) - NET_H) / 2
-
-
-def _tool():
-    spec = importlib.util.spec_from_file_location(
-        'visualize_results', osp.join(REPO, 'tools', 'visualize_results.py'))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _lidar2img_net():
@@ -111,10 +102,10 @@ def _argv(setup, out_dir, *extra):
             '--out-dir', str(out_dir), '--device', 'cpu', *extra]
 
 
-def test_real_models_two_methods(setup):
+def test_real_models_two_methods(setup, load_tool):
     out = setup['tmp'] / 'real'
     topk = 2
-    records = _tool().main(_argv(
+    records = load_tool('visualize_results').main(_argv(
         setup, out, '--num', '2', '--score-thr', '0', '--topk', str(topk), '--save-panels',
         '--cfg-options', 'model.pts_bbox_head.test_cfg.score_threshold=0.0'))
     assert [r['index'] for r in records] == [0, 1]
@@ -156,13 +147,13 @@ def _pred(rows, scores):
                         scores_3d=torch.tensor(scores), labels_3d=torch.zeros(len(scores)))
 
 
-def test_hand_placed_predictions(setup, monkeypatch):
+def test_hand_placed_predictions(setup, monkeypatch, load_tool):
     """Main method red on the image and in the BEV, the other method only in the BEV, a
     box under the score threshold nowhere."""
     ours = [2.0, 20.0, 1.5, 0.6, 0.6, 0.3, 0.0, 0.0, 0.0]
     weak = [6.0, 10.0, 1.0, 0.6, 0.6, 0.3, 0.0, 0.0, 0.0]   # score below --score-thr
     other = [-7.0, 26.0, 2.0, 0.6, 0.6, 0.3, 0.0, 0.0, 0.0]
-    tool = _tool()
+    tool = load_tool('visualize_results')
     preds = itertools.cycle([_pred([weak, ours], [0.2, 0.9]), _pred([other], [0.8])])
     monkeypatch.setattr(tool, 'predict', lambda model, item: next(preds))
     out = setup['tmp'] / 'placed'
@@ -183,8 +174,8 @@ def test_hand_placed_predictions(setup, monkeypatch):
         assert _count(legend, (0, 0), color, half=BEV_PX) > 10
 
 
-def test_sample_selection(setup, monkeypatch):
-    tool = _tool()
+def test_sample_selection(setup, monkeypatch, load_tool):
+    tool = load_tool('visualize_results')
     monkeypatch.setattr(tool, 'predict', lambda model, item: _pred(np.zeros((0, 9)), []))
     monkeypatch.setattr(tool, 'build_detector', lambda cfg, ckpt, device: None)
     out = setup['tmp'] / 'select'
