@@ -5,7 +5,7 @@ at sensor time ``t`` the drone is where the log says at log time ``t + offset``.
 
 Signal: the drone's range from the radar. The RTK range ``r(t) = ||p_drone(t) - p_radar||``
 comes from the log converted to the platform frame by the converter's own geo code
-(:func:`~data_converters.uav_converter.log_to_track` with offset 0); the measured range
+(:func:`~srcf_uav_converters.uav_converter.log_to_track` with offset 0); the measured range
 from the radar points near the drone. Steps (numbers: the converter config's
 ``clock_align`` dict):
 
@@ -183,7 +183,7 @@ def estimate_clock_offset(sweep_t: np.ndarray, sweeps: Sequence[np.ndarray],
         sweep_t: (K,) sensor-clock seconds of the radar sweeps (the track's reference).
         sweeps: K arrays (N_k, >= 4) of platform-frame ``x, y, z, v_r`` rows.
         radar_xyz: (3,) the radar's origin in the platform frame.
-        track: :class:`~data_converters.uav_converter.PoseTrack` of the log with offset 0
+        track: :class:`~srcf_uav_converters.uav_converter.PoseTrack` of the log with offset 0
             (times = log clock on the same reference).
         cfg: the ``clock_align`` dict (``CONFIG_KEYS``).
         max_gap_s, eps_s: the converter's ``max_log_gap_s`` / ``pose_time_eps_s``
@@ -424,7 +424,7 @@ def align_recording(rec, log, frame, conv_cfg, north: np.ndarray, east: np.ndarr
     ``north``/``east`` (2,) the grid axes of true north / east; ``ref_ns`` the recording's
     reference second (ns). Unreadable sweeps are skipped and counted
     (``metrics['unreadable_sweeps']``, first error in ``metrics['unreadable_example']``)."""
-    from .recording import RecordingError, read_radar_file, transform_points
+    from srcf_uav.recording import RecordingError, read_radar_file, transform_points
     ca = dict(conv_cfg['clock_align'])
     stamps = rec.radar_stamps() if radar_stamps is None else radar_stamps
     r2p = np.asarray(rec.calib.radar2platform, np.float64)
@@ -455,9 +455,10 @@ def align_recording(rec, log, frame, conv_cfg, north: np.ndarray, east: np.ndarr
 def estimate_recording_offset(path, conv_cfg=None) -> ClockAlignResult:
     """Read the recording at ``path`` and estimate its offset with the converter config
     (default: ``configs/converters/uav_default.py``), ignoring meta.json's value."""
+    from srcf_uav.recording import Recording
+
     from .dji_log import read_flight_log
     from .geo import PlatformFrame
-    from .recording import Recording
     from .uav_converter import load_config
     cfg = conv_cfg if conv_cfg is not None else load_config()
     rec = Recording(Path(path))

@@ -9,14 +9,8 @@ to it (``os.path.relpath`` when the recordings live elsewhere). ``--strict`` rai
 RecordingError (reasons in the config's ``strict_reasons``) instead of counting it.
 """
 import argparse
-import sys
-from pathlib import Path
 
-try:
-    from data_converters.uav_converter import DEFAULT_CONFIG, convert, load_config
-except ImportError:  # run as a script without the repo root on the path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from data_converters.uav_converter import DEFAULT_CONFIG, convert, load_config
+from srcf_uav_converters.uav_converter import DEFAULT_CONFIG, convert, load_config
 
 
 def uav_data_prep(root_path, out_dir, extra_tag='uav', config=None, cfg_options=None,

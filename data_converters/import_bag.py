@@ -13,16 +13,9 @@ See docs/ros2_import.md. The result is converted like any recording with
 ``data_converters/create_data.py``.
 """
 import argparse
-import sys
-from pathlib import Path
 
-try:
-    from data_converters.recording import RecordingError
-    from data_converters.ros2_bag import DEFAULT_CONFIG, import_bag, load_config
-except ImportError:  # run as a script without the repo root on the path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from data_converters.recording import RecordingError
-    from data_converters.ros2_bag import DEFAULT_CONFIG, import_bag, load_config
+from srcf_uav.recording import RecordingError
+from srcf_uav_converters.ros2_bag import DEFAULT_CONFIG, import_bag, load_config
 
 
 def parse_args(argv=None):

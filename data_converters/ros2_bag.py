@@ -25,7 +25,7 @@ Nothing is skipped silently: every message of every topic in the bag is written,
 (camera_info after the first: compared with it) or counted under a reason in the summary
 (:data:`SKIP_REASONS`; topics the config does not import: ``unused_topic``), so per topic
 ``messages == written + used + sum(skipped)``; input that makes the recording unusable raises
-:class:`~data_converters.recording.RecordingError` naming the bag, the message and the field.
+:class:`~srcf_uav.recording.RecordingError` naming the bag, the message and the field.
 
 :func:`write_bag` is the reverse (a recording -> a bag with the drivers' topics and layouts),
 used by the tests and for users who want to replay a recording in ROS 2.
@@ -40,9 +40,11 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from srcf_uav.recording import (DISTORTION_MODELS, RADAR_DIM, Calibration, CameraCalib, Recording,
+                                RecordingError, RecordingMeta, RecordingWriter, read_jpeg,
+                                write_json)
+
 from . import config_utils
-from .recording import (DISTORTION_MODELS, RADAR_DIM, CameraCalib, Calibration, Recording,
-                        RecordingError, RecordingMeta, RecordingWriter, read_jpeg, write_json)
 from .uav_converter import NS
 
 DEFAULT_CONFIG = (Path(__file__).resolve().parents[1] / 'configs' / 'converters'
@@ -393,13 +395,13 @@ def _same_calib(a: CameraCalib, b: CameraCalib, tol: float) -> bool:
 # ============================================================================ import
 def _load_obj(obj, what: str):
     """``(dict, source)``: a dict given directly or read from a JSON path."""
-    from .recording import _load_json
+    from srcf_uav.recording import load_json
     if obj is None:
         raise RecordingError(f'<{what}>', '<file>', f'no {what} JSON given')
     if isinstance(obj, dict):
         return dict(obj), f'<{what} dict>'
     path = Path(obj)
-    return _load_json(path), path
+    return load_json(path), path
 
 
 def _rate_hz(stamps) -> Optional[float]:

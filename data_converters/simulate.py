@@ -13,27 +13,21 @@ import argparse
 import math
 import os
 import shutil
-import sys
 import time
 from pathlib import Path
 from typing import Dict, List
 
 import numpy as np
 
-if __package__ in (None, ''):  # run as a script: make the package importable
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from data_converters.drones import get_drone  # noqa: E402
-from data_converters.geo import PlatformFrame  # noqa: E402
-from data_converters.recording import (LIGHTINGS, SCENES, Calibration,  # noqa: E402
-                                       RecordingMeta, RecordingWriter)
-from data_converters.simulator import rig as rig_mod  # noqa: E402
-from data_converters.simulator.flight_log import (make_flight_log,  # noqa: E402
-                                                  sample_clock_offset, write_flight_log)
-from data_converters.simulator.radar import (LABEL_IDS, LABELS, RadarModel,  # noqa: E402
-                                             radar_constant_db)
-from data_converters.simulator.scene import build_scene  # noqa: E402
-from data_converters.simulator.trajectory import Flight  # noqa: E402
+from srcf_uav.recording import LIGHTINGS, SCENES, Calibration, RecordingMeta, RecordingWriter
+from srcf_uav_converters.drones import get_drone
+from srcf_uav_converters.geo import PlatformFrame
+from srcf_uav_converters.simulator import rig as rig_mod
+from srcf_uav_converters.simulator.flight_log import (make_flight_log, sample_clock_offset,
+                                                      write_flight_log)
+from srcf_uav_converters.simulator.radar import LABEL_IDS, LABELS, RadarModel, radar_constant_db
+from srcf_uav_converters.simulator.scene import build_scene
+from srcf_uav_converters.simulator.trajectory import Flight
 
 SOFTWARE = 'srcf-uav simulator'
 _TOP_REQUIRED = ('num_recordings', 'duration_s', 'camera_fps', 'radar_hz', 'key_hz',
@@ -94,7 +88,7 @@ def _stamps(rng, t0: float, duration: float, hz: float, jitter: float,
 
 def simulate_recording(cfg: dict, out_dir, seed: int, index: int) -> dict:
     """Write one recording; returns its summary (name, counts, per-sweep drone points)."""
-    from data_converters.simulator.camera import CameraModel  # the camera engineer's module
+    from srcf_uav_converters.simulator.camera import CameraModel  # the camera engineer's module
     combo = combination(cfg, index)
     name = recording_name(index, combo)
     root = Path(out_dir) / name

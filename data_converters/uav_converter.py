@@ -7,7 +7,7 @@ One pass per recording:
 2. turn the log into a pose track on the sensor clock in the platform frame (rows with
    GPSLevel >= ``min_gps_level``; ``t_sensor = t_log - clock_offset_s``; WGS84 -> UTM grid);
    ``clock_offset_s`` from meta.json, or estimated from radar vs RTK range when it is null
-   (``clock_align``, :mod:`data_converters.clock_align`), else 0 s with a warning;
+   (``clock_align``, :mod:`srcf_uav_converters.clock_align`), else 0 s with a warning;
 3. pick key frames on a ``key_hz`` UTC grid, attach ``num_history`` previous camera frames
    and the ``num_radar_sweeps`` latest radar sweeps, interpolate the drone pose to the key
    time (cubic Hermite on positions with the logged velocities, linear velocity, yaw on the
@@ -36,11 +36,12 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from srcf_uav.recording import (Recording, RecordingError, check_jpeg, list_recordings,
+                                read_radar_file, transform_points, wrap_angle)
+
 from . import config_utils
 from .dji_log import KEPT_ROW_ISSUES, FlightLog, read_flight_log
 from .drones import get_drone
-from .recording import (Recording, RecordingError, check_jpeg, list_recordings,
-                        read_radar_file, transform_points, wrap_angle)
 
 # Skip reasons of a key-frame candidate, in the order they are checked.
 REASONS = ('missing_image', 'missing_history', 'missing_radar', 'no_valid_pose',

@@ -9,7 +9,7 @@ A benchmark, not a test: it prints figures. Each (offset, seed) simulates one re
 (``--num-recordings 1``; the seed picks the flight, scene and drone stay the config's first)
 into a temp folder with ``hide_clock_offset=True`` and ``log.clock_offset_s=<offset>``; the
 camera is shrunk (``image_size=(96,54)``, ``camera_fps=2``: alignment uses only the radar
-and the log). The estimate comes from ``data_converters.clock_align`` with the converter
+and the log). The estimate comes from ``srcf_uav_converters.clock_align`` with the converter
 config (``configs/converters/uav_default.py`` + ``--conv-options``).
 """
 import argparse
@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from data_converters import simulate  # noqa: E402
-from data_converters.clock_align import estimate_recording_offset  # noqa: E402
-from data_converters.recording import Recording, list_recordings  # noqa: E402
-from data_converters.uav_converter import load_config  # noqa: E402
+from srcf_uav.recording import Recording, list_recordings  # noqa: E402
+from srcf_uav_converters import simulate  # noqa: E402
+from srcf_uav_converters.clock_align import estimate_recording_offset  # noqa: E402
+from srcf_uav_converters.uav_converter import load_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST_CAMERA = ['image_size=(96,54)', 'camera_fps=2.0']

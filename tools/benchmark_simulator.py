@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from data_converters import simulate  # noqa: E402
-from data_converters.drones import get_drone  # noqa: E402
-from data_converters.simulator import rig  # noqa: E402
-from data_converters.simulator.camera import CameraModel  # noqa: E402
-from data_converters.simulator.radar import RadarModel  # noqa: E402
-from data_converters.simulator.scene import build_scene  # noqa: E402
-from data_converters.simulator.state import DroneState  # noqa: E402
+from srcf_uav_converters import simulate  # noqa: E402
+from srcf_uav_converters.drones import get_drone  # noqa: E402
+from srcf_uav_converters.simulator import rig  # noqa: E402
+from srcf_uav_converters.simulator.camera import CameraModel  # noqa: E402
+from srcf_uav_converters.simulator.radar import RadarModel  # noqa: E402
+from srcf_uav_converters.simulator.scene import build_scene  # noqa: E402
+from srcf_uav_converters.simulator.state import DroneState  # noqa: E402
 
 
 def _median_ms(fn, repeats):

@@ -39,15 +39,11 @@ import copy
 import json
 import os
 import os.path as osp
-import sys
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-REPO = osp.dirname(osp.dirname(osp.abspath(__file__)))
-sys.path.insert(0, REPO)   # data_converters (the loaders' error types)
-
-from mmengine.config import Config, DictAction  # noqa: E402
+from mmengine.config import Config, DictAction
 
 #: info metadata fields that select samples: CLI option -> per-sample info key
 CONDITIONS = {'lighting': 'lighting', 'scene': 'scene', 'drone': 'drone_model',
@@ -247,6 +243,7 @@ def main(argv=None) -> List[dict]:
     args = parse_args(argv)
     methods = parse_methods(args)
     import torch
+
     from srcf_uav.visualization import write_png
     device = args.device or ('cuda' if torch.cuda.is_available() else 'cpu')
     # relative to the data root (mmengine joins them), as the converter writes it

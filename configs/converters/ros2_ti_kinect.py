@@ -58,7 +58,7 @@ image_encodings = dict(
 
 # ---------------------------------------------------------------- camera_info
 # CameraInfo.distortion_model -> the recording's model; D lengths must match
-# data_converters.recording.DISTORTION_MODELS (rational_polynomial 8, plumb_bob 5, none 0)
+# srcf_uav.recording.DISTORTION_MODELS (rational_polynomial 8, plumb_bob 5, none 0)
 distortion_models = dict(rational_polynomial='rational_polynomial', plumb_bob='plumb_bob',
                          none='none')
 # an empty distortion_model with an empty D is read as 'none'

@@ -16,10 +16,10 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from data_converters.dji_log import FlightLog, write_airdata_csv
-from data_converters.drones import get_drone
-from data_converters.recording import (CameraCalib, Calibration, RecordingMeta,
-                                       RecordingWriter, transform_points)
+from srcf_uav.recording import (Calibration, CameraCalib, RecordingMeta, RecordingWriter,
+                                transform_points)
+from srcf_uav_converters.dji_log import FlightLog, write_airdata_csv
+from srcf_uav_converters.drones import get_drone
 
 NS = 1_000_000_000
 
@@ -141,7 +141,7 @@ def _ned_and_heading(frame, pos, v, yaw):
 
 def make_recording(root, spec: FactorySpec = None, **kw) -> Truth:
     """Write one recording under ``root/spec.name``; keyword arguments override the spec."""
-    from data_converters.geo import PlatformFrame
+    from srcf_uav_converters.geo import PlatformFrame
     spec = spec or FactorySpec()
     for k, v in kw.items():
         setattr(spec, k, v)

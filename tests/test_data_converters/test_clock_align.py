@@ -6,10 +6,10 @@ import mmengine
 import numpy as np
 import pytest
 
-from data_converters import simulate
-from data_converters import uav_converter as uc
-from data_converters.clock_align import REFUSALS, WARNINGS, estimate_recording_offset
-from data_converters.recording import Recording, list_recordings
+from srcf_uav.recording import Recording, list_recordings
+from srcf_uav_converters import simulate
+from srcf_uav_converters import uav_converter as uc
+from srcf_uav_converters.clock_align import REFUSALS, WARNINGS, estimate_recording_offset
 
 try:
     from . import _recording_factory as rf

@@ -9,8 +9,8 @@ import pytest
 pytest.importorskip('pyproj')
 import mmengine  # noqa: E402
 
-from data_converters import uav_converter as uc  # noqa: E402
-from data_converters.recording import RecordingError  # noqa: E402
+from srcf_uav.recording import RecordingError  # noqa: E402
+from srcf_uav_converters import uav_converter as uc  # noqa: E402
 
 try:
     from . import _recording_factory as rf

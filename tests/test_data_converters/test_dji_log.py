@@ -3,10 +3,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from data_converters.dji_log import (FlightLog, airdata_columns, parse_header, read_flight_log,
-                                     write_airdata_csv, write_dji_log_parser_csv,
-                                     write_flight_log_csv, write_flightreader_csv)
-from data_converters.recording import RecordingError
+from srcf_uav.recording import RecordingError
+from srcf_uav_converters.dji_log import (FlightLog, airdata_columns, parse_header, read_flight_log,
+                                         write_airdata_csv, write_dji_log_parser_csv,
+                                         write_flight_log_csv, write_flightreader_csv)
 
 
 def _log(n=50, rate=10.0, t0=1_700_000_000.0):
@@ -136,10 +136,10 @@ _OFFSET = 0.37
 def sim():
     from mmengine import Config
 
-    from data_converters.drones import get_drone
-    from data_converters.geo import PlatformFrame
-    from data_converters.simulator.flight_log import make_flight_log
-    from data_converters.simulator.trajectory import Flight
+    from srcf_uav_converters.drones import get_drone
+    from srcf_uav_converters.geo import PlatformFrame
+    from srcf_uav_converters.simulator.flight_log import make_flight_log
+    from srcf_uav_converters.simulator.trajectory import Flight
     cfg = Config.fromfile(str(_ROOT / 'configs/simulator/_base_/flight.py')).to_dict()
     flight = Flight.sample(cfg['flight'], np.random.default_rng(0), 6.0, _T0)
     o = cfg['log']['origin']
@@ -179,8 +179,8 @@ def _check_against_truth(back, flight, frame, n):
 
 @pytest.mark.parametrize('case', sorted(LAYOUT_CASES))
 def test_every_layout_parses_to_the_simulated_truth(sim, tmp_path, case):
-    from data_converters.dji_log import detect_layout
-    from data_converters.simulator.flight_log import write_flight_log
+    from srcf_uav_converters.dji_log import detect_layout
+    from srcf_uav_converters.simulator.flight_log import write_flight_log
     flight, frame, lc, log = sim
     opts = LAYOUT_CASES[case]
     p = tmp_path / 'flight_log.csv'
@@ -431,7 +431,7 @@ def test_fixture_flightreader_semicolon_rtk_literal_values(tmp_path):
 def test_rtk_osd_altitude_mismatch_is_reported(tmp_path):
     """An RTK height 30 m above the OSD altitude on every row with both (e.g. ellipsoid vs
     sea level): counted and warned with the median difference."""
-    from data_converters.dji_log import RTK_OSD_ALT_TOLERANCE_M
+    from srcf_uav_converters.dji_log import RTK_OSD_ALT_TOLERANCE_M
     text = FLIGHTREADER_SEMICOLON_RTK.replace(';50,25\n', ';80,5\n')
     log = _fixture(tmp_path, text)
     assert log.issues == {'rtk_osd_altitude_mismatch': 1}

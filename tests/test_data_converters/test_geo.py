@@ -1,6 +1,6 @@
 import numpy as np
 
-from data_converters.geo import PlatformFrame, utm_epsg
+from srcf_uav_converters.geo import PlatformFrame, utm_epsg
 
 
 def test_utm_zone():

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from mmengine import Config
 
-from data_converters import import_bag as import_cli
-from data_converters import ros2_bag, simulate, uav_converter
-from data_converters.dji_log import read_flight_log
-from data_converters.recording import Recording, RecordingError, list_recordings, read_jpeg
+from srcf_uav.recording import Recording, RecordingError, list_recordings, read_jpeg
+from srcf_uav_converters import import_bag as import_cli
+from srcf_uav_converters import ros2_bag, simulate, uav_converter
+from srcf_uav_converters.dji_log import read_flight_log
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM_CONFIG = ROOT / 'configs/simulator/uav_sim_small.py'

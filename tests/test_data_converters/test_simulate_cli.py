@@ -4,10 +4,10 @@ from pathlib import Path
 
 import numpy as np
 
-from data_converters import simulate
-from data_converters.dji_log import read_flight_log
-from data_converters.geo import PlatformFrame
-from data_converters.recording import Recording, list_recordings
+from srcf_uav.recording import Recording, list_recordings
+from srcf_uav_converters import simulate
+from srcf_uav_converters.dji_log import read_flight_log
+from srcf_uav_converters.geo import PlatformFrame
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = str(ROOT / 'configs/simulator/uav_sim_small.py')

@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from data_converters.drones import get_drone
-from data_converters.recording import CameraCalib
-from data_converters.simulator.camera import CameraModel
-from data_converters.simulator.scene import build_scene
-from data_converters.simulator.state import DroneState
+from srcf_uav.recording import CameraCalib
+from srcf_uav_converters.drones import get_drone
+from srcf_uav_converters.simulator.camera import CameraModel
+from srcf_uav_converters.simulator.scene import build_scene
+from srcf_uav_converters.simulator.state import DroneState
 
 _CFG_DIR = Path(__file__).resolve().parents[2] / 'configs' / 'simulator' / '_base_'
 CAMERA_CFG = runpy.run_path(str(_CFG_DIR / 'camera.py'))['camera']

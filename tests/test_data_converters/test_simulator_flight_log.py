@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from mmengine import Config
 
-from data_converters.dji_log import read_flight_log
-from data_converters.drones import get_drone
-from data_converters.geo import PlatformFrame
-from data_converters.simulator.flight_log import (make_flight_log, sample_clock_offset,
-                                                  write_flight_log)
-from data_converters.simulator.trajectory import Flight
+from srcf_uav_converters.dji_log import read_flight_log
+from srcf_uav_converters.drones import get_drone
+from srcf_uav_converters.geo import PlatformFrame
+from srcf_uav_converters.simulator.flight_log import (make_flight_log, sample_clock_offset,
+                                                      write_flight_log)
+from srcf_uav_converters.simulator.trajectory import Flight
 
 ROOT = Path(__file__).resolve().parents[2]
 T0 = 1717225200.0

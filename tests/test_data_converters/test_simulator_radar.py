@@ -7,14 +7,13 @@ import numpy as np
 import pytest
 from mmengine import Config
 
-from data_converters.drones import get_drone
-from data_converters.recording import transform_points
-from data_converters.simulator import rig
-from data_converters.simulator.radar import (LABEL_IDS, RadarModel, detection_prob,
-                                             mean_snr_db, radar_constant_db, v_max_mps,
-                                             wrap_doppler)
-from data_converters.simulator.scene import build_scene
-from data_converters.simulator.state import DroneState
+from srcf_uav.recording import transform_points
+from srcf_uav_converters.drones import get_drone
+from srcf_uav_converters.simulator import rig
+from srcf_uav_converters.simulator.radar import (LABEL_IDS, RadarModel, detection_prob, mean_snr_db,
+                                                 radar_constant_db, v_max_mps, wrap_doppler)
+from srcf_uav_converters.simulator.scene import build_scene
+from srcf_uav_converters.simulator.state import DroneState
 
 ROOT = Path(__file__).resolve().parents[2]
 CONVERTER_C_DB = 86.0  # the converter config's radar constant
@@ -144,7 +143,7 @@ def test_rooftop_ghosts_farther_than_drone(cfg):
 def test_wall_ghost_geometry(cfg):
     """A drone between the radar and a near wall gets a ghost at its mirror image."""
     scene = build_scene('rooftop', cfg['scenes'])
-    from data_converters.simulator.scene import Building
+    from srcf_uav_converters.simulator.scene import Building
     scene.buildings = [Building((-20.0, 20.0, -5.0, 20.0, 25.0, 20.0), reflectivity=0.9)]
     m = RadarModel(dict(cfg['radar'], multipath=dict(ground=False, walls=True)),
                    np.eye(4), scene, get_drone('m350rtk'))

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from mmengine import Config
 
-from data_converters.simulator import rig
-from data_converters.simulator.trajectory import Flight
+from srcf_uav_converters.simulator import rig
+from srcf_uav_converters.simulator.trajectory import Flight
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -8,8 +8,8 @@ import pytest
 pytest.importorskip('pyproj')
 import mmengine  # noqa: E402
 
-from data_converters import uav_converter as uc  # noqa: E402
-from data_converters.drones import get_drone  # noqa: E402
+from srcf_uav_converters import uav_converter as uc  # noqa: E402
+from srcf_uav_converters.drones import get_drone  # noqa: E402
 
 try:
     from . import _recording_factory as rf
@@ -234,7 +234,7 @@ def test_points_in_box_margin_and_yaw():
 def test_heading_to_yaw_literal_and_grid():
     assert uc.heading_to_yaw([0.0, 90.0, 180.0, 270.0]) == pytest.approx(
         [math.pi / 2, 0.0, -math.pi / 2, -math.pi])
-    from data_converters.geo import PlatformFrame
+    from srcf_uav_converters.geo import PlatformFrame
     fr = PlatformFrame(22.3, 114.17, 10.0)
     n, e = fr.true_axes_in_grid(1.0)
     assert abs(np.linalg.norm(n) - 1) < 1e-3 and abs(np.dot(n, e)) < 1e-6
@@ -335,7 +335,7 @@ def test_missing_condition_warns(tmp_path):
 
 
 def test_cli_and_summary(tmp_path, capsys):
-    from data_converters import create_data
+    from srcf_uav_converters import create_data
     rf.make_recording(tmp_path / 'src', rf.FactorySpec(duration_s=3.0))
     out = tmp_path / 'out'
     create_data.main(['uav', '--root-path', str(tmp_path / 'src'), '--out-dir', str(out),

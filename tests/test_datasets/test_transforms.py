@@ -6,13 +6,13 @@ import cv2
 import mmengine
 import numpy as np
 import pytest
-
-import srcf_uav  # noqa: F401  (registers the transforms)
 from _info_factory import (KINECT_DIST, PLATFORM2CAM_ROT, make_fake_data_root, project,
                            scaled_intrinsics)
-from data_converters.recording import RecordingError
+
+import srcf_uav  # noqa: F401  (registers the transforms)
 from srcf_uav.datasets.transforms import (LoadUAVMultiFrameImages, LoadUAVRadarPoints,
                                           UAVImageAug3D, UndistortMapCache)
+from srcf_uav.recording import RecordingError
 
 H, W = 270, 480
 SIGMA = 2.0

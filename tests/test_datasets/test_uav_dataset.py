@@ -7,15 +7,15 @@ import mmengine
 import numpy as np
 import pytest
 import torch
+from _info_factory import KINECT_DIST, make_fake_data_root
+from mmdet3d.registry import DATASETS, MODELS
+from mmdet3d.structures import LiDARInstance3DBoxes
 from mmengine.config import Config
 from mmengine.dataset import pseudo_collate
 from mmengine.registry import init_default_scope
 
 import srcf_uav  # noqa: F401  (registers the dataset and transforms)
-from _info_factory import KINECT_DIST, make_fake_data_root
-from data_converters.recording import RecordingError
-from mmdet3d.registry import DATASETS, MODELS
-from mmdet3d.structures import LiDARInstance3DBoxes
+from srcf_uav.recording import RecordingError
 
 REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
 CONFIG = osp.join(REPO, 'configs', '_base_', 'datasets', 'uav_radar_camera.py')

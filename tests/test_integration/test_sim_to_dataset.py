@@ -13,12 +13,12 @@ import pytest
 from mmengine import Config
 from mmengine.registry import init_default_scope
 
-from data_converters import simulate, uav_converter
-from data_converters.drones import get_drone
-from data_converters.recording import Recording, list_recordings
-from data_converters.simulator.camera import CameraModel
-from data_converters.simulator.scene import build_scene
-from data_converters.simulator.state import DroneState
+from srcf_uav.recording import Recording, list_recordings
+from srcf_uav_converters import simulate, uav_converter
+from srcf_uav_converters.drones import get_drone
+from srcf_uav_converters.simulator.camera import CameraModel
+from srcf_uav_converters.simulator.scene import build_scene
+from srcf_uav_converters.simulator.state import DroneState
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM_CONFIG = ROOT / 'configs/simulator/uav_sim_small.py'
@@ -52,6 +52,7 @@ def _dataset(tmp):
     """The config's training dataset over ``tmp`` with GT loaded and the deterministic test
     augmentation (resize + centred crop), as the browse tool builds it."""
     from mmdet3d.registry import DATASETS
+
     import srcf_uav  # noqa: F401  (registers the dataset and transforms)
     cfg = Config.fromfile(str(DATA_CONFIG))
     init_default_scope('mmdet3d')
@@ -180,7 +181,7 @@ def test_projected_box_lands_on_rendered_drone(converted):
 def test_doppler_carries_the_drone_velocity(converted):
     """Velocity from Doppler: a body return's v_r in the converted points equals the GT
     velocity projected on the line of sight from the radar, aliased at v_max."""
-    from data_converters.simulator.radar import v_max_mps, wrap_doppler
+    from srcf_uav_converters.simulator.radar import v_max_mps, wrap_doppler
     tmp, rec, truth, infos = converted
     vmax = v_max_mps(Config.fromfile(str(SIM_CONFIG)).radar)
     radar_origin = rec.calib.radar2platform[:3, 3]
@@ -206,7 +207,7 @@ def test_doppler_carries_the_drone_velocity(converted):
 def test_night_hides_the_drone_body_from_the_camera():
     """The camera half of 'radar helps at night': the same drone at the same place stands
     out from the background far less at night (contrast-to-noise of its pixels)."""
-    from data_converters.simulator import rig
+    from srcf_uav_converters.simulator import rig
     sim_cfg = Config.fromfile(str(SIM_CONFIG))
     cam = rig.camera_calib(sim_cfg.rig, 320, 180)
     c2p = rig.cam2platform(sim_cfg.rig, 0.0)

@@ -14,14 +14,14 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 import torch
+from mmdet3d.registry import METRICS
 from mmengine.evaluator import BaseMetric
 from mmengine.logging import MMLogger, print_log
-from mmdet3d.registry import METRICS
 
-from data_converters.recording import write_json
+from srcf_uav.recording import write_json
 
-from .uav_detection_eval import (BOX_DIM, DIST_MODES, TP_METRICS, evaluate_class,
-                                 filter_by_range, nds, split_by_class)
+from .uav_detection_eval import (BOX_DIM, DIST_MODES, TP_METRICS, evaluate_class, filter_by_range,
+                                 nds, split_by_class)
 
 #: sample-level conditions the breakdown can group by (metainfo keys)
 SAMPLE_CONDITIONS = ('drone_model', 'lighting', 'scene')

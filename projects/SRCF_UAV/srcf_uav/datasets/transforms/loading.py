@@ -1,7 +1,7 @@
 """Loading transforms: multi-frame camera images (undistorted) and stacked radar points.
 
 Errors name the file, the sample (``token``) and the info field, through
-``data_converters.recording.RecordingError``.
+``srcf_uav.recording.RecordingError``.
 """
 import threading
 from typing import Dict, List, Optional, Sequence, Tuple, Union
@@ -10,11 +10,11 @@ import cv2
 import mmcv
 import numpy as np
 from mmcv.transforms import BaseTransform
-from mmengine.fileio import get
 from mmdet3d.registry import TRANSFORMS
 from mmdet3d.structures.points import get_points_type
+from mmengine.fileio import get
 
-from data_converters.recording import RecordingError
+from srcf_uav.recording import RecordingError
 
 #: channels of the stacked per-sample radar file, in order (docs/data_format.md)
 RADAR_POINT_FIELDS = ('x', 'y', 'z', 'rcs', 'v_r', 'dt')

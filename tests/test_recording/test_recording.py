@@ -3,9 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from data_converters.recording import (Calibration, CameraCalib, Recording, RecordingError,
-                                       RecordingMeta, RecordingWriter, check_jpeg, read_jpeg,
-                                       read_radar_file)
+from srcf_uav.recording import (Calibration, CameraCalib, Recording, RecordingError, RecordingMeta,
+                                RecordingWriter, check_jpeg, read_jpeg, read_radar_file)
 
 
 def _meta(**kw):
