@@ -5,7 +5,7 @@ at sensor time ``t`` the drone is where the log says at log time ``t + offset``.
 
 Signal: the drone's range from the radar. The RTK range ``r(t) = ||p_drone(t) - p_radar||``
 comes from the log converted to the platform frame by the converter's own geo code
-(:func:`~srcf_uav_converters.uav_converter.log_to_track` with offset 0); the measured range
+(:func:`~srcf_uav_converters.pose_track.log_to_track` with offset 0); the measured range
 from the radar points near the drone. Steps (numbers: the converter config's
 ``clock_align`` dict):
 
@@ -58,7 +58,8 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .uav_converter import NS, grid_axes, log_to_track, reference_ns
+from .key_frames import NS, reference_ns
+from .pose_track import grid_axes, log_to_track
 
 STATUS_OK = 'ok'
 REFUSALS = ('no_radar_returns', 'no_log_overlap', 'hovering', 'too_little_motion',
@@ -183,7 +184,7 @@ def estimate_clock_offset(sweep_t: np.ndarray, sweeps: Sequence[np.ndarray],
         sweep_t: (K,) sensor-clock seconds of the radar sweeps (the track's reference).
         sweeps: K arrays (N_k, >= 4) of platform-frame ``x, y, z, v_r`` rows.
         radar_xyz: (3,) the radar's origin in the platform frame.
-        track: :class:`~srcf_uav_converters.uav_converter.PoseTrack` of the log with offset 0
+        track: :class:`~srcf_uav_converters.pose_track.PoseTrack` of the log with offset 0
             (times = log clock on the same reference).
         cfg: the ``clock_align`` dict (``CONFIG_KEYS``).
         max_gap_s, eps_s: the converter's ``max_log_gap_s`` / ``pose_time_eps_s``
@@ -457,9 +458,9 @@ def estimate_recording_offset(path, conv_cfg=None) -> ClockAlignResult:
     (default: ``configs/converters/uav_default.py``), ignoring meta.json's value."""
     from srcf_uav.recording import Recording
 
-    from .dji_log import read_flight_log
+    from .converter_config import load_config
+    from .dji_log_reader import read_flight_log
     from .geo import PlatformFrame
-    from .uav_converter import load_config
     cfg = conv_cfg if conv_cfg is not None else load_config()
     rec = Recording(Path(path))
     log = read_flight_log(rec.flight_log_path)

@@ -1,5 +1,5 @@
-"""Config loading shared by the converter (``uav_converter``) and the bag importer
-(``ros2_bag``): an mmengine ``Config`` file with ``--cfg-options`` style overrides."""
+"""Config loading shared by the converter (``converter_config``) and the bag importer
+(``ros2_import``): an mmengine ``Config`` file with ``--cfg-options`` style overrides."""
 from typing import Optional
 
 

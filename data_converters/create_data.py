@@ -10,7 +10,8 @@ RecordingError (reasons in the config's ``strict_reasons``) instead of counting 
 """
 import argparse
 
-from srcf_uav_converters.uav_converter import DEFAULT_CONFIG, convert, load_config
+from srcf_uav_converters.converter_config import DEFAULT_CONFIG, load_config
+from srcf_uav_converters.uav_converter import convert
 
 
 def uav_data_prep(root_path, out_dir, extra_tag='uav', config=None, cfg_options=None,

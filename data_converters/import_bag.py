@@ -15,7 +15,7 @@ See docs/ros2_import.md. The result is converted like any recording with
 import argparse
 
 from srcf_uav.recording import RecordingError
-from srcf_uav_converters.ros2_bag import DEFAULT_CONFIG, import_bag, load_config
+from srcf_uav_converters.ros2_import import DEFAULT_CONFIG, import_bag, load_config
 
 
 def parse_args(argv=None):

@@ -18,18 +18,25 @@ One pass per recording:
 Every key-frame candidate is either kept or counted under exactly one skip reason
 (``REASONS``), with examples naming the file and field at fault in the summary.
 
+This module runs the steps per recording and writes the info files; the parts live in their
+own modules: the config and its names (:mod:`~srcf_uav_converters.converter_config`), the
+pose track (:mod:`~srcf_uav_converters.pose_track`), key-frame timing
+(:mod:`~srcf_uav_converters.key_frames`), box, projection and radar-point geometry
+(:mod:`~srcf_uav_converters.sample_geometry`), clock alignment
+(:mod:`~srcf_uav_converters.clock_align`) and the summary
+(:mod:`~srcf_uav_converters.conversion_summary`).
+
 Paths in the info files are relative to ``out_dir`` (the dataset's ``data_root``):
 recordings stored under ``<out_dir>/recordings/<name>`` give ``recordings/<name>/camera/...``
 as the contract shows; recordings elsewhere are referenced with ``os.path.relpath`` (e.g.
 ``../sim/<name>/camera/...``), which the dataset resolves against ``data_root`` the same way.
 The stacked radar files are written to ``<out_dir>/radar_points/<token>.bin``.
 """
-import math
 import os
 import shutil
 import time
 import zlib
-from collections import OrderedDict, defaultdict
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Optional
@@ -37,258 +44,23 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from srcf_uav.recording import (Recording, RecordingError, check_jpeg, list_recordings,
-                                read_radar_file, transform_points, wrap_angle)
+                                read_radar_file)
 
 from . import config_utils
-from .dji_log import KEPT_ROW_ISSUES, FlightLog, read_flight_log
+from .clock_align import align_recording
+from .conversion_summary import format_summary, summarize
+from .converter_config import DEFAULT_CONFIG, REASONS, RECORDING_REASON, SPLITS, load_config
+from .dji_log_layouts import KEPT_ROW_ISSUES
+from .dji_log_reader import read_flight_log
 from .drones import get_drone
+from .key_frames import NS, key_grid, reference_ns, select_history, select_radar
+from .pose_track import grid_axes, log_to_track
+from .sample_geometry import NUM_PTS_FEATS, box_to_2d, points_in_box, project, radar_to_platform
 
-# Skip reasons of a key-frame candidate, in the order they are checked.
-REASONS = ('missing_image', 'missing_history', 'missing_radar', 'no_valid_pose',
-           'split_guard', 'drone_outside_fov', 'bad_image', 'bad_radar')
-RECORDING_REASON = 'bad_recording'   # counted per recording, not per candidate
-SPLITS = ('train', 'val', 'test')
 CLASSES = ('uav',)
 CAM = 'CAM_FRONT'
-NUM_PTS_FEATS = 6                    # x, y, z, rcs, v_r, dt
 INFO_VERSION = '1.0'
 RADAR_POINTS_DIR = '{tag}_radar_points'   # per-sample stacked radar files under out_dir
-NS = 1_000_000_000                   # nanoseconds per second (unit conversion, not a knob)
-DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / 'configs' / 'converters' / 'uav_default.py'
-
-
-# ============================================================================ config
-def load_config(path=None, options: Optional[dict] = None):
-    """The converter config (``configs/converters/uav_default.py`` unless ``path``) with
-    ``options`` (``{'key': value}``, dotted keys allowed) merged in."""
-    return config_utils.load_config(DEFAULT_CONFIG, path, options)
-
-
-def grid_axes(frame, cfg):
-    """``(north, east)``, each (2,): the platform-grid directions of true north and east
-    (``grid_correction``: measured at the platform origin over ``grid_probe_m``; else the
-    literal axes +y / +x)."""
-    if cfg['grid_correction']:
-        return frame.true_axes_in_grid(cfg['grid_probe_m'])
-    return np.array([0.0, 1.0]), np.array([1.0, 0.0])
-
-
-def reference_ns(cam_stamps, radar_stamps=()) -> int:
-    """A recording's reference second (ns): its first camera stamp (else first radar
-    stamp, else 0) floored to a whole second; track times are seconds since it."""
-    first = (int(cam_stamps[0]) if len(cam_stamps)
-             else int(radar_stamps[0]) if len(radar_stamps) else 0)
-    return (first // NS) * NS
-
-
-# ============================================================================ angles
-def heading_to_yaw(heading_deg, north=np.array([0.0, 1.0]), east=np.array([1.0, 0.0])):
-    """Compass heading (deg clockwise from true north, (N,)) -> platform yaw (N,) in
-    [-pi, pi), counter-clockwise from +x. With the literal axes this is
-    ``pi/2 - radians(heading)``; ``north``/``east`` (2,) from
-    :meth:`PlatformFrame.true_axes_in_grid` add the grid convergence."""
-    h = np.radians(np.asarray(heading_deg, np.float64))
-    d = np.cos(h)[..., None] * north + np.sin(h)[..., None] * east
-    return wrap_angle(np.arctan2(d[..., 1], d[..., 0]))
-
-
-# ============================================================================ pose track
-@dataclass
-class PoseTrack:
-    """Valid drone log rows on the sensor clock, platform frame. ``t`` (M,) seconds relative
-    to the recording's reference second; ``pos`` (M, 3) body centre; ``vel`` (M, 3) m/s;
-    ``yaw`` (M,) rad; ``gps_level`` (M,) int."""
-    t: np.ndarray
-    pos: np.ndarray
-    vel: np.ndarray
-    yaw: np.ndarray
-    gps_level: np.ndarray
-
-    def interpolate(self, tq, max_gap: float, eps: float = 0.0):
-        """Pose at sensor times ``tq`` (K,). Returns ``valid`` (K,) bool (a valid row within
-        ``max_gap`` s before and after; a row within ``eps`` s of ``tq`` counts as both),
-        ``pos`` (K, 3), ``vel`` (K, 3), ``yaw`` (K,), ``gps_level`` (K,); invalid entries
-        are NaN / 0."""
-        tq = np.asarray(tq, np.float64)
-        k, m = len(tq), len(self.t)
-        pos = np.full((k, 3), np.nan)
-        vel = np.full((k, 3), np.nan)
-        yaw = np.full(k, np.nan)
-        gps = np.zeros(k, int)
-        if m == 0 or k == 0:
-            return np.zeros(k, bool), pos, vel, yaw, gps
-        i0 = np.searchsorted(self.t, tq + eps, side='right') - 1   # t[i0] <= tq (+ eps)
-        i1 = np.searchsorted(self.t, tq - eps, side='left')        # t[i1] >= tq (- eps)
-        i1 = np.where((i0 >= 0) & (i0 < i1), i1, np.maximum(i0, 0))  # exact row: i1 = i0
-        ok0 = i0 >= 0
-        ok1 = i1 < m
-        a = np.clip(i0, 0, m - 1)
-        b = np.clip(i1, 0, m - 1)
-        valid = (ok0 & ok1 & (tq - self.t[a] <= max_gap + eps)
-                 & (self.t[b] - tq <= max_gap + eps))
-        a, b, tv = a[valid], b[valid], tq[valid]
-        h = self.t[b] - self.t[a]
-        same = h <= 0
-        hs = np.where(same, 1.0, h)
-        s = np.where(same, 0.0, np.clip((tv - self.t[a]) / hs, 0.0, 1.0))[:, None]
-        h00 = 2 * s ** 3 - 3 * s ** 2 + 1
-        h10 = s ** 3 - 2 * s ** 2 + s
-        h01 = -2 * s ** 3 + 3 * s ** 2
-        h11 = s ** 3 - s ** 2
-        hh = np.where(same, 0.0, h)[:, None]
-        pos[valid] = (h00 * self.pos[a] + h10 * hh * self.vel[a] + h01 * self.pos[b]
-                      + h11 * hh * self.vel[b])
-        vel[valid] = (1 - s) * self.vel[a] + s * self.vel[b]
-        dyaw = wrap_angle(self.yaw[b] - self.yaw[a])
-        yaw[valid] = wrap_angle(self.yaw[a] + s[:, 0] * dyaw)
-        gps[valid] = np.minimum(self.gps_level[a], self.gps_level[b])
-        return valid, pos, vel, yaw, gps
-
-
-def log_to_track(log: FlightLog, frame, clock_offset_s: float, ref_s: float,
-                 min_gps_level: int, north: np.ndarray, east: np.ndarray) -> PoseTrack:
-    """Flight log (drone clock, WGS84, NED) -> :class:`PoseTrack` of the rows with
-    ``gps_level >= min_gps_level`` on the sensor clock (seconds since ``ref_s``)."""
-    keep = log.gps_level >= min_gps_level
-    lg = log.select(keep)
-    t = (lg.t - ref_s) - clock_offset_s
-    pos = frame.to_platform(lg.lat, lg.lon, lg.alt).reshape(-1, 3)
-    vn, ve, vd = lg.vel_ned[:, 0], lg.vel_ned[:, 1], lg.vel_ned[:, 2]
-    vxy = vn[:, None] * north + ve[:, None] * east
-    vel = np.concatenate([vxy, -vd[:, None]], axis=1)
-    yaw = heading_to_yaw(lg.heading_deg, north, east)
-    return PoseTrack(t=t, pos=pos, vel=vel, yaw=yaw, gps_level=lg.gps_level.astype(int))
-
-
-# ============================================================================ geometry
-def yaw_matrix(yaw: float) -> np.ndarray:
-    """(3, 3) rotation about +z by ``yaw``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def box_corners(box) -> np.ndarray:
-    """Bottom-centre box (7,) ``x, y, z, l, w, h, yaw`` -> (8, 3) corners, platform frame."""
-    x, y, z, l, w, h, yaw = [float(v) for v in box[:7]]
-    dx = np.array([-1, -1, -1, -1, 1, 1, 1, 1]) * l / 2
-    dy = np.array([-1, -1, 1, 1, -1, -1, 1, 1]) * w / 2
-    dz = np.array([0, 1, 0, 1, 0, 1, 0, 1]) * h
-    local = np.stack([dx, dy, dz], axis=1)
-    return local @ yaw_matrix(yaw).T + np.array([x, y, z])
-
-
-def points_in_box(xyz, box, margin: float = 0.0) -> np.ndarray:
-    """(N,) bool: points (N, 3) inside the bottom-centre box (7,) grown by ``margin`` m on
-    every side."""
-    xyz = np.asarray(xyz, np.float64).reshape(-1, 3)
-    x, y, z, l, w, h, yaw = [float(v) for v in box[:7]]
-    local = (xyz - np.array([x, y, z])) @ yaw_matrix(yaw)   # R^T applied to row vectors
-    return ((np.abs(local[:, 0]) <= l / 2 + margin) & (np.abs(local[:, 1]) <= w / 2 + margin)
-            & (local[:, 2] >= -margin) & (local[:, 2] <= h + margin))
-
-
-def project(K: np.ndarray, lidar2cam: np.ndarray, xyz, min_depth: Optional[float] = None):
-    """Platform points (N, 3) -> pixel coordinates (N, 2) in the pinhole image and camera
-    depth (N,). With ``min_depth`` the depth used for the division is clamped to it."""
-    cam = transform_points(lidar2cam, np.asarray(xyz, np.float64).reshape(-1, 3))
-    depth = cam[:, 2]
-    d = depth if min_depth is None else np.maximum(depth, min_depth)
-    uv = (cam[:, :2] / d[:, None]) @ K[:2, :2].T + K[:2, 2]
-    return uv, depth
-
-
-def box_to_2d(box, K, lidar2cam, width: int, height: int, min_depth: float) -> List[float]:
-    """2D box ``[x1, y1, x2, y2]`` of the 8 projected corners of ``box`` (7,), clipped to
-    the ``width`` x ``height`` image; corners nearer than ``min_depth`` are clamped to it."""
-    uv, _ = project(K, lidar2cam, box_corners(box), min_depth)
-    x1, y1 = np.clip(uv.min(0), 0, [width, height])
-    x2, y2 = np.clip(uv.max(0), 0, [width, height])
-    return [float(x1), float(y1), float(x2), float(y2)]
-
-
-def radar_rcs(points, radar_constant_db: float, min_range: float) -> np.ndarray:
-    """(N,) RCS in dBsm of radar-frame rows (N, 6) ``x, y, z, v_r, snr, noise`` by the radar
-    equation ``rcs = snr - C + 40 log10(range)``, range = norm of the point (radar frame)."""
-    pts = np.asarray(points, np.float64).reshape(-1, 6)
-    rng = np.maximum(np.linalg.norm(pts[:, :3], axis=1), min_range)
-    return pts[:, 4] - radar_constant_db + 40.0 * np.log10(rng)
-
-
-def radar_to_platform(points, radar2platform, dt: float, radar_constant_db: float,
-                      min_range: float) -> np.ndarray:
-    """Radar-frame rows (N, 6) ``x, y, z, v_r, snr, noise`` -> float32 (N, 6)
-    ``x, y, z, rcs, v_r, dt`` in the platform frame."""
-    pts = np.asarray(points, np.float64).reshape(-1, 6)
-    out = np.empty((len(pts), NUM_PTS_FEATS), np.float32)
-    out[:, :3] = transform_points(radar2platform, pts[:, :3])
-    out[:, 3] = radar_rcs(pts, radar_constant_db, min_range)
-    out[:, 4] = pts[:, 3]
-    out[:, 5] = dt
-    return out
-
-
-# ============================================================================ key frames
-def key_grid(cam_stamps: np.ndarray, key_hz: float, fps: float, tol_frames: float):
-    """Key-frame candidates: the UTC grid of period ``1/key_hz`` over the camera span.
-    Returns ``grid_ns`` (K,) int64 and ``cam_idx`` (K,) int: the nearest camera frame within
-    ``tol_frames`` frame periods, -1 where none (or where an earlier grid point took it)."""
-    cam_stamps = np.asarray(cam_stamps, np.int64)
-    if len(cam_stamps) == 0:
-        return np.zeros(0, np.int64), np.zeros(0, int)
-    period = int(round(NS / key_hz))
-    first = -(-int(cam_stamps[0]) // period) * period
-    grid = np.arange(first, int(cam_stamps[-1]) + 1, period, dtype=np.int64)
-    j = np.searchsorted(cam_stamps, grid)
-    lo = np.clip(j - 1, 0, len(cam_stamps) - 1)
-    hi = np.clip(j, 0, len(cam_stamps) - 1)
-    near = np.where(np.abs(cam_stamps[lo] - grid) <= np.abs(cam_stamps[hi] - grid), lo, hi)
-    tol_ns = tol_frames * NS / fps
-    idx = np.where(np.abs(cam_stamps[near] - grid) <= tol_ns, near, -1)
-    taken = set()
-    for k, i in enumerate(idx):
-        if i >= 0:
-            if i in taken:
-                idx[k] = -1
-            taken.add(int(i))
-    return grid, idx
-
-
-def select_history(cam_stamps: np.ndarray, idx: int, num: int, stride: int, fps: float,
-                   tolerance: float):
-    """Indices (num,) of the previous camera frames (newest first) at ``stride`` frames, or
-    ``(None, message, bad_stamp)`` when one is missing or a gap exceeds
-    ``(stride + tolerance) / fps`` s: ``tolerance`` is in frame periods (< 1), so one
-    dropped frame is caught at any stride. Returns ``(indices, None, None)`` on success."""
-    out = [idx - stride * (k + 1) for k in range(num)]
-    if out and out[-1] < 0:
-        avail = idx // stride
-        return None, (f'only {avail} previous frame(s) at stride {stride} before the key '
-                      f'frame, need {num}'), int(cam_stamps[idx])
-    max_gap = (stride + tolerance) / fps
-    prev = idx
-    for i in out:
-        gap = (int(cam_stamps[prev]) - int(cam_stamps[i])) / NS
-        if gap > max_gap:
-            return None, (f'gap of {gap:.4f} s before camera frame {int(cam_stamps[prev])} '
-                          f'exceeds {max_gap:.4f} s (stride {stride} + {tolerance} frames at '
-                          f'{fps} fps): a history frame is missing'), int(cam_stamps[prev])
-        prev = i
-    return out, None, None
-
-
-def select_radar(radar_stamps: np.ndarray, key_ns: int, num: int, tolerance_s: float,
-                 max_age_s: float):
-    """Indices (num,) of the latest radar sweeps stamped <= key + ``tolerance_s``, newest
-    first, all at most ``max_age_s`` old; else ``(None, message)``."""
-    end = np.searchsorted(radar_stamps, key_ns + int(round(tolerance_s * NS)), side='right')
-    if end < num:
-        return None, f'only {int(end)} radar sweep(s) up to the key time, need {num}'
-    idx = list(range(end - 1, end - 1 - num, -1))
-    age = (key_ns - int(radar_stamps[idx[-1]])) / NS
-    if age > max_age_s:
-        return None, (f'oldest of the {num} latest sweeps ({int(radar_stamps[idx[-1]])}) is '
-                      f'{age:.3f} s old, more than {max_age_s} s: sweeps missing')
-    return idx, None
 
 
 # ============================================================================ splits
@@ -481,7 +253,6 @@ class RecordingConverter:
                 f'{meta_path}: clock_offset_s is null and clock alignment is disabled; '
                 f'assuming 0 s (drone log clock = sensor clock)')
             return 0.0
-        from .clock_align import align_recording
         res = align_recording(self.rec, self.log, self.frame, self.cfg, north, east, ref_ns,
                               self.radar)
         if res.ok:
@@ -699,144 +470,5 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
     return summary
 
 
-def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg) -> dict:
-    """Totals per split, per condition and per reason; the coverage check of the splits."""
-    totals = {'key_candidates': 0, 'kept': 0, 'skipped': {r: 0 for r in REASONS},
-              RECORDING_REASON: 0}
-    issues = defaultdict(int)
-    warnings = []
-    for st in stats:
-        if st['error'] is not None:
-            totals[RECORDING_REASON] += 1
-            warnings.append(f"{st['recording']}: {RECORDING_REASON}: {st['error']}")
-            continue
-        totals['key_candidates'] += st['key_candidates']
-        totals['kept'] += st['kept']
-        for r in REASONS:
-            totals['skipped'][r] += st['skipped'][r]
-        for k, v in st['log_issues'].items():
-            issues[k] += v
-        warnings.extend(f"{st['recording']}: {w}" for w in st['warnings'])
-    per_split = {}
-    conds_all = set()
-    for s in SPLITS:
-        d = {'samples': len(by_split[s]), 'scene': defaultdict(int), 'lighting': defaultdict(int),
-             'drone_model': defaultdict(int)}
-        for smp in by_split[s]:
-            for key in ('scene', 'lighting', 'drone_model'):
-                d[key][smp[key]] += 1
-        per_split[s] = {k: (dict(v) if isinstance(v, defaultdict) else v) for k, v in d.items()}
-    for st in stats:
-        if st['error'] is None:
-            conds_all.add((st['scene'], st['lighting'], st['drone_model']))
-    coverage = {}
-    ratios = dict(cfg.split_ratios)
-    for s in SPLITS:
-        if ratios.get(s, 0) <= 0:
-            continue
-        have = {(d['scene'], d['lighting'], d['drone_model']) for d in by_split[s]}
-        missing = sorted(conds_all - have)
-        coverage[s] = [list(m) for m in missing]
-        for m in missing:
-            warnings.append(f'split {s} has no sample of (scene, lighting, drone) = {m}')
-    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'refused': {}, 'warnings': {}}
-    for st in stats:
-        c = st.get('clock')
-        if st['error'] is not None or c is None:
-            continue
-        clock[c['source']] += 1
-        if c['source'] == 'assumed_zero':
-            clock['refused'][c['status']] = clock['refused'].get(c['status'], 0) + 1
-        elif c['source'] == 'estimated':
-            for w in c.get('warnings', []):
-                reason = w.split(':', 1)[0]          # warnings start with their reason
-                clock['warnings'][reason] = clock['warnings'].get(reason, 0) + 1
-    totals['clock_offset'] = clock
-    n_cand = totals['key_candidates']
-    return {'recordings': stats, 'totals': totals, 'per_split': per_split,
-            'missing_conditions': coverage, 'log_issues': dict(issues), 'warnings': warnings,
-            'elapsed_s': elapsed,
-            'candidates_per_s': n_cand / elapsed if elapsed > 0 else float('nan'),
-            'samples_per_s': totals['kept'] / elapsed if elapsed > 0 else float('nan')}
-
-
-_ABBR = {'missing_image': 'no_img', 'missing_history': 'no_hist', 'missing_radar': 'no_rad',
-         'no_valid_pose': 'no_pose', 'split_guard': 'guard', 'drone_outside_fov': 'out_fov',
-         'bad_image': 'bad_img', 'bad_radar': 'bad_rad'}
-
-
-def format_summary(summary: dict) -> str:
-    """The end-of-run table as text."""
-    cols = ['cam', 'radar', 'log', 'valid', 'cand', 'kept'] + [_ABBR[r] for r in REASONS]
-    name_w = max([len('recording')] + [len(s['recording']) for s in summary['recordings']])
-    lines = ['', 'Conversion summary (skip columns: ' +
-             ', '.join(f'{_ABBR[r]}={r}' for r in REASONS) + ')']
-    head = f"{'recording':<{name_w}} " + ' '.join(f'{c:>7}' for c in cols)
-    lines += [head, '-' * len(head)]
-    for st in summary['recordings']:
-        if st['error'] is not None:
-            lines.append(f"{st['recording']:<{name_w}} {RECORDING_REASON}: {st['error']}")
-            continue
-        vals = [st['camera_frames'], st['radar_sweeps'], st['log_rows'], st['valid_log_rows'],
-                st['key_candidates'], st['kept']] + [st['skipped'][r] for r in REASONS]
-        lines.append(f"{st['recording']:<{name_w}} " + ' '.join(f'{v:>7}' for v in vals))
-    t = summary['totals']
-    lines.append('-' * len(head))
-    lines.append(f"{'total':<{name_w}} " + ' '.join(f'{"":>7}' for _ in range(4)) + ' ' +
-                 ' '.join(f'{v:>7}' for v in [t['key_candidates'], t['kept']] +
-                          [t['skipped'][r] for r in REASONS]))
-    if t[RECORDING_REASON]:
-        lines.append(f'{RECORDING_REASON}: {t[RECORDING_REASON]} recording(s) skipped')
-    lines.append('')
-    lines.append(f"{'split':<6} {'samples':>8}  scene / lighting / drone")
-    for s, d in summary['per_split'].items():
-        desc = '; '.join(', '.join(f'{k}={v}' for k, v in sorted(d[key].items()))
-                         for key in ('scene', 'lighting', 'drone_model'))
-        lines.append(f"{s:<6} {d['samples']:>8}  {desc}")
-    for st in summary['recordings']:
-        if st.get('log_issues'):
-            lines.append(f"log issues {st['recording']}: " + ', '.join(
-                f'{k}={v}' for k, v in sorted(st['log_issues'].items())))
-    for st in summary['recordings']:
-        c = st.get('clock')
-        if c is None or c['source'] == 'meta':
-            continue
-        if c['source'] == 'estimated':
-            mt = c['metrics']
-            std = c.get('offset_std_s')
-            da = mt.get('doppler_agreement')
-            lines.append(f"clock {st['recording']}: estimated {c['offset_s']:+.4f} s "
-                         f"(+- {'?' if std is None else f'{std:.4f}'} s, confidence "
-                         f"{c['confidence']:.2f}, {mt.get('n_associated', 0)}/"
-                         f"{mt.get('n_sweeps', 0)} sweeps, Doppler agreement "
-                         f"{'n/a' if da is None else f'{da:.2f}'})")
-        else:
-            lines.append(f"clock {st['recording']}: assumed 0 s ({c['status']})")
-    co = summary['totals'].get('clock_offset')
-    if co:
-        lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "
-                     f"assumed_zero={co['assumed_zero']}" + (
-                         ' (' + ', '.join(f'{k}={v}' for k, v in sorted(co['refused'].items()))
-                         + ')' if co['refused'] else '')
-                     + ('; estimates with warnings: ' + ', '.join(
-                         f'{k}={v}' for k, v in sorted(co['warnings'].items()))
-                        if co.get('warnings') else ''))
-    if summary['log_issues']:
-        lines.append('log issues total: ' + ', '.join(f'{k}={v}' for k, v in
-                                                      sorted(summary['log_issues'].items())))
-    for w in summary['warnings']:
-        lines.append(f'WARNING: {w}')
-    lines.append(f"{t['kept']} samples from {t['key_candidates']} candidates in "
-                 f"{summary['elapsed_s']:.2f} s: {summary['samples_per_s']:.1f} samples/s "
-                 f"({summary['candidates_per_s']:.1f} candidates/s"
-                 + (f", {summary['samples_per_cpu_s']:.1f} samples per CPU-s"
-                    if 'samples_per_cpu_s' in summary else '') + ')')
-    return '\n'.join(lines)
-
-
-__all__ = ['REASONS', 'RECORDING_REASON', 'SPLITS', 'NS', 'load_config', 'grid_axes',
-           'reference_ns', 'wrap_angle',
-           'heading_to_yaw', 'PoseTrack', 'log_to_track', 'box_corners',
-           'points_in_box', 'project', 'box_to_2d', 'radar_rcs', 'radar_to_platform',
-           'key_grid', 'select_history', 'select_radar', 'assign_blocks', 'RecordingConverter',
-           'convert', 'summarize', 'format_summary']
+__all__ = ['CLASSES', 'CAM', 'INFO_VERSION', 'RADAR_POINTS_DIR', 'assign_blocks', 'Skip',
+           'RecordingConverter', 'convert']

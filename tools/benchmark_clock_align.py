@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from srcf_uav.recording import Recording, list_recordings  # noqa: E402
 from srcf_uav_converters import simulate  # noqa: E402
 from srcf_uav_converters.clock_align import estimate_recording_offset  # noqa: E402
-from srcf_uav_converters.uav_converter import load_config  # noqa: E402
+from srcf_uav_converters.converter_config import load_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST_CAMERA = ['image_size=(96,54)', 'camera_fps=2.0']

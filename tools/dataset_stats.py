@@ -20,7 +20,7 @@ import mmengine
 import numpy as np
 
 sys.path.insert(0, osp.dirname(osp.dirname(osp.abspath(__file__))))
-from srcf_uav_converters.uav_converter import points_in_box  # noqa: E402
+from srcf_uav_converters.sample_geometry import points_in_box  # noqa: E402
 
 
 def band_name(r: float, bands) -> str:

@@ -1,6 +1,6 @@
 """The drone's DJI log from the flight truth: the drone's rate and clock, RTK noise, GPS
 level drop-outs and missing rows, written as a DJI CSV export (``csv_layout``: Airdata by
-default, dji-log-parser or FlightReader; see ``data_converters/dji_log.py``).
+default, dji-log-parser or FlightReader; see ``data_converters/dji_log_writer.py``).
 
 Clock: the log clock = sensor clock + ``clock_offset_s`` (meta.json's convention: a row at
 ``t_log`` happened at sensor time ``t_log - clock_offset_s``). The first row falls on a whole
@@ -12,7 +12,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
-from ..dji_log import LAYOUTS, FlightLog, write_flight_log_csv
+from ..dji_log_layouts import LAYOUTS, FlightLog
+from ..dji_log_writer import write_flight_log_csv
 from ..drones import DroneSpec
 from ..geo import PlatformFrame
 from .trajectory import Flight

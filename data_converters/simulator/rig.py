@@ -9,7 +9,7 @@ from typing import Tuple
 
 import numpy as np
 
-from ..recording import CameraCalib
+from srcf_uav.recording import CameraCalib
 
 _REQUIRED = ('camera_xyz', 'radar_xyz', 'radar_pitch_deg', 'camera_intrinsics')
 

@@ -18,7 +18,8 @@ from typing import Optional
 
 import numpy as np
 
-from ..recording import wrap_angle
+from srcf_uav.recording import wrap_angle
+
 from .state import DroneState
 
 _REQUIRED = ('max_horizontal_m', 'max_vertical_m', 'min_range_m', 'min_height_above_ground_m',

@@ -18,7 +18,8 @@ import numpy as np
 
 from srcf_uav.recording import (Calibration, CameraCalib, RecordingMeta, RecordingWriter,
                                 transform_points)
-from srcf_uav_converters.dji_log import FlightLog, write_airdata_csv
+from srcf_uav_converters.dji_log_layouts import FlightLog
+from srcf_uav_converters.dji_log_writer import write_airdata_csv
 from srcf_uav_converters.drones import get_drone
 
 NS = 1_000_000_000

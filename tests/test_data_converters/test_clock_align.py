@@ -10,6 +10,8 @@ from srcf_uav.recording import Recording, list_recordings
 from srcf_uav_converters import simulate
 from srcf_uav_converters import uav_converter as uc
 from srcf_uav_converters.clock_align import REFUSALS, WARNINGS, estimate_recording_offset
+from srcf_uav_converters.conversion_summary import format_summary
+from srcf_uav_converters.converter_config import SPLITS, load_config
 
 try:
     from . import _recording_factory as rf
@@ -21,7 +23,7 @@ SIM_CONFIG = str(ROOT / 'configs/simulator/uav_sim_small.py')
 
 
 def _cfg(**kw):
-    return uc.load_config(options=dict(show_progress=False, **kw))
+    return load_config(options=dict(show_progress=False, **kw))
 
 
 def _simulate(out, offset, seed=0, duration=20.0, extra=()):
@@ -140,7 +142,7 @@ def test_doppler_unchecked_is_a_warning_or_a_refusal(tmp_path):
     assert clock['warnings'][0].startswith('doppler_unchecked:')
     assert summary['totals']['clock_offset']['warnings'] == {'doppler_unchecked': 1}
     assert any('doppler_unchecked' in w for w in summary['warnings'])
-    assert 'estimates with warnings: doppler_unchecked=1' in uc.format_summary(summary)
+    assert 'estimates with warnings: doppler_unchecked=1' in format_summary(summary)
 
 
 def test_doppler_wrap_to_the_unambiguous_interval(tmp_path):
@@ -179,7 +181,7 @@ def test_doppler_cross_check_catches_a_wrong_sign(tmp_path):
 
 def _centres(out):
     smp = []
-    for s in uc.SPLITS:
+    for s in SPLITS:
         smp += mmengine.load(str(out / f'uav_infos_{s}.pkl'))['data_list']
     return smp
 
@@ -197,7 +199,7 @@ def test_converter_meta_override_wins_and_null_is_estimated(tmp_path):
     assert abs(clocks['null']['offset_s'] - 1.0) < 0.01
     assert summary['totals']['clock_offset'] == {'meta': 1, 'estimated': 1, 'assumed_zero': 0,
                                                  'refused': {}, 'warnings': {}}
-    assert 'clock null: estimated +1.00' in uc.format_summary(summary)
+    assert 'clock null: estimated +1.00' in format_summary(summary)
     errs = {'meta': [], 'null': []}
     infos = mmengine.load(str(out / 'uav_infos_train.pkl'))
     assert infos['metainfo']['clock_offsets']['null']['source'] == 'estimated'
@@ -220,7 +222,7 @@ def test_converter_refusal_falls_back_to_zero_and_is_counted(tmp_path):
     assert st['clock']['source'] == 'assumed_zero' and st['clock']['status'] == 'hovering'
     assert summary['totals']['clock_offset']['refused'] == {'hovering': 1}
     assert any('clock alignment refused (hovering' in w for w in summary['warnings'])
-    assert 'assumed_zero=1 (hovering=1)' in uc.format_summary(summary)
+    assert 'assumed_zero=1 (hovering=1)' in format_summary(summary)
     # disabled: no estimate, the old warning
     summary = uc.convert(tmp_path / 'src', tmp_path / 'out2', 'uav',
                          _cfg(block_s=100.0, min_blocks_per_split=0,

@@ -11,6 +11,8 @@ import mmengine  # noqa: E402
 
 from srcf_uav.recording import RecordingError  # noqa: E402
 from srcf_uav_converters import uav_converter as uc  # noqa: E402
+from srcf_uav_converters.conversion_summary import format_summary  # noqa: E402
+from srcf_uav_converters.converter_config import SPLITS, load_config  # noqa: E402
 
 try:
     from . import _recording_factory as rf
@@ -23,8 +25,8 @@ K = 5                       # the key frame we break (t = 1.0 s)
 
 def _cfg(**kw):
     # one block (one split) per recording, so that each bad input is the only skip
-    return uc.load_config(options=dict(show_progress=False, block_s=100.0, min_blocks_per_split=0,
-                                       **kw))
+    return load_config(options=dict(show_progress=False, block_s=100.0, min_blocks_per_split=0,
+                                    **kw))
 
 
 def _make(tmp_path, **spec):
@@ -42,7 +44,7 @@ def _run(tmp_path, strict=False, out='out', **kw):
 
 def _samples(tmp_path, out='out'):
     res = {}
-    for s in uc.SPLITS:
+    for s in SPLITS:
         for smp in mmengine.load(str(tmp_path / out / f'uav_infos_{s}.pkl'))['data_list']:
             res[smp['token']] = smp
     return res
@@ -338,7 +340,7 @@ def test_duplicate_and_unordered_log_rows(tmp_path):
     assert st['log_issues'].get('duplicate_time') == 1
     assert st['log_issues'].get('unordered_time', 0) >= 1
     assert summary['log_issues']['duplicate_time'] == 1
-    assert 'duplicate_time=1' in uc.format_summary(summary)
+    assert 'duplicate_time=1' in format_summary(summary)
     assert st['kept'] == N_KEPT
     _assert_gt(truth, _samples(tmp_path))
 

@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 from srcf_uav.recording import RecordingError
-from srcf_uav_converters.dji_log import (FlightLog, airdata_columns, parse_header, read_flight_log,
-                                         write_airdata_csv, write_dji_log_parser_csv,
-                                         write_flight_log_csv, write_flightreader_csv)
+from srcf_uav_converters.dji_log_layouts import FlightLog, airdata_columns, parse_header
+from srcf_uav_converters.dji_log_reader import read_flight_log
+from srcf_uav_converters.dji_log_writer import (write_airdata_csv, write_dji_log_parser_csv,
+                                                write_flight_log_csv, write_flightreader_csv)
 
 
 def _log(n=50, rate=10.0, t0=1_700_000_000.0):
@@ -179,7 +180,7 @@ def _check_against_truth(back, flight, frame, n):
 
 @pytest.mark.parametrize('case', sorted(LAYOUT_CASES))
 def test_every_layout_parses_to_the_simulated_truth(sim, tmp_path, case):
-    from srcf_uav_converters.dji_log import detect_layout
+    from srcf_uav_converters.dji_log_reader import detect_layout
     from srcf_uav_converters.simulator.flight_log import write_flight_log
     flight, frame, lc, log = sim
     opts = LAYOUT_CASES[case]
@@ -431,7 +432,7 @@ def test_fixture_flightreader_semicolon_rtk_literal_values(tmp_path):
 def test_rtk_osd_altitude_mismatch_is_reported(tmp_path):
     """An RTK height 30 m above the OSD altitude on every row with both (e.g. ellipsoid vs
     sea level): counted and warned with the median difference."""
-    from srcf_uav_converters.dji_log import RTK_OSD_ALT_TOLERANCE_M
+    from srcf_uav_converters.dji_log_layouts import RTK_OSD_ALT_TOLERANCE_M
     text = FLIGHTREADER_SEMICOLON_RTK.replace(';50,25\n', ';80,5\n')
     log = _fixture(tmp_path, text)
     assert log.issues == {'rtk_osd_altitude_mismatch': 1}

@@ -6,7 +6,7 @@ import numpy as np
 
 from srcf_uav.recording import Recording, list_recordings
 from srcf_uav_converters import simulate
-from srcf_uav_converters.dji_log import read_flight_log
+from srcf_uav_converters.dji_log_reader import read_flight_log
 from srcf_uav_converters.geo import PlatformFrame
 
 ROOT = Path(__file__).resolve().parents[2]

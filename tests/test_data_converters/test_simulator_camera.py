@@ -1,6 +1,7 @@
 """The simulator's camera model: geometry agrees with cv2.projectPoints through the distorted
 lens, sizes scale with the drone and the range, lighting, motion blur, determinism, and
-drones outside the view."""
+drones outside the view; mostly through ``CameraModel``, which composes the parts (lens,
+exposure, background, drone_render, sensor, colour), and a few checks of the parts."""
 import copy
 import runpy
 from functools import lru_cache
@@ -13,7 +14,11 @@ import pytest
 from srcf_uav.recording import CameraCalib
 from srcf_uav_converters.drones import get_drone
 from srcf_uav_converters.simulator.camera import CameraModel
+from srcf_uav_converters.simulator.colour import linear_to_srgb, srgb_to_linear
+from srcf_uav_converters.simulator.exposure import Exposure
+from srcf_uav_converters.simulator.lens import Lens
 from srcf_uav_converters.simulator.scene import build_scene
+from srcf_uav_converters.simulator.sensor import Sensor
 from srcf_uav_converters.simulator.state import DroneState
 
 _CFG_DIR = Path(__file__).resolve().parents[2] / 'configs' / 'simulator' / '_base_'
@@ -195,3 +200,50 @@ def test_partly_outside_and_rooftop_walls():
     # building walls are visible from the roof: pixels at finite depth above the horizon
     up = cam.rays[..., 2] > 0
     assert (np.isfinite(cam.bg_depth) & up).mean() > 0.05
+
+
+# ----------------------------------------------------------------------------- parts
+def test_lens_project_validity_and_rays():
+    lens = Lens(FULL.scaled(320, 180), C2P, CAMERA_CFG)
+    pts = np.array([[0.5, 8.0, 0.3], [-4.0, 6.0, -1.0], [0.0, -8.0, 0.0], [0.0, 0.01, 0.0],
+                    [60.0, 1.0, 0.0]])
+    uv, z, ok = lens.project(pts)
+    assert ok.tolist() == [True, True, False, False, False]  # behind, near plane, off-lens
+    assert np.allclose(uv[ok], project(lens, pts[ok]), atol=1e-9)
+    assert np.allclose(z, pts[:, 1])  # level camera facing +y: depth = northing
+    assert np.allclose(np.linalg.norm(lens.rays, axis=-1), 1.0)
+    # the ray of a pixel projects back onto that pixel
+    px = [(17, 33), (160, 90), (300, 170)]
+    back = project(lens, np.stack([lens.rays[v, u] * 5.0 for u, v in px]))
+    assert np.allclose(back, np.array(px, np.float64), atol=1e-3)
+
+
+def test_exposure_auto_and_capped():
+    sunny = Exposure(CAMERA_CFG['lighting']['sunny'], CAMERA_CFG)
+    ref = CAMERA_CFG['exposure']['reference_exposure_s']
+    assert sunny.exposure_s == pytest.approx(ref) and sunny.gain == 1.0
+    night = Exposure(CAMERA_CFG['lighting']['night'], CAMERA_CFG)
+    assert night.exposure_s == pytest.approx(1 / CAMERA_CFG['fps'])
+    assert night.gain == CAMERA_CFG['exposure']['max_gain']  # under-exposed beyond the cap
+    assert night.emit_scale > sunny.emit_scale and night.refl_scale < sunny.refl_scale
+    up, down = sunny.irradiance(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]))
+    light = CAMERA_CFG['lighting']['sunny']
+    assert down == pytest.approx(light['ambient'])  # facing away from the sun: ambient
+    assert up == pytest.approx(light['ambient']
+                               + light['sun'] * np.sin(np.radians(light['sun_elevation_deg'])))
+
+
+def test_sensor_tone_curve_and_noise():
+    noise = dict(CAMERA_CFG['noise'], enabled=False)
+    sensor = Sensor(noise, 1.0, np.random.default_rng(0))
+    lin = np.array([[[0.0, 0.5, 1.0], [2.0, -1.0, 0.18]]], np.float32)
+    img = sensor.capture(lin.copy(), np.random.default_rng(0))
+    assert img.dtype == np.uint8
+    assert img.tolist() == [[[0, 188, 255], [255, 0, 118]]]  # saturation, sRGB tone curve
+    noisy = Sensor(CAMERA_CFG['noise'], 4.0, np.random.default_rng(0))
+    flat = np.full((40, 40, 3), 0.2, np.float32)
+    a = noisy.capture(flat.copy(), np.random.default_rng(1)).astype(float)
+    b = noisy.capture(flat.copy(), np.random.default_rng(1)).astype(float)
+    assert np.array_equal(a, b) and a.std() > 1.0 and abs(a.mean() - 124) < 3
+    c = srgb_to_linear(np.arange(256))
+    assert np.allclose(linear_to_srgb(c) * 255, np.arange(256), atol=1e-6)

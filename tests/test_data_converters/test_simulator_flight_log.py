@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from mmengine import Config
 
-from srcf_uav_converters.dji_log import read_flight_log
+from srcf_uav_converters.dji_log_reader import read_flight_log
 from srcf_uav_converters.drones import get_drone
 from srcf_uav_converters.geo import PlatformFrame
 from srcf_uav_converters.simulator.flight_log import (make_flight_log, sample_clock_offset,

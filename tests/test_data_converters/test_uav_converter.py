@@ -8,8 +8,15 @@ import pytest
 pytest.importorskip('pyproj')
 import mmengine  # noqa: E402
 
+from srcf_uav.recording import wrap_angle  # noqa: E402
 from srcf_uav_converters import uav_converter as uc  # noqa: E402
+from srcf_uav_converters.conversion_summary import format_summary  # noqa: E402
+from srcf_uav_converters.converter_config import SPLITS, load_config  # noqa: E402
 from srcf_uav_converters.drones import get_drone  # noqa: E402
+from srcf_uav_converters.key_frames import key_grid, select_history, select_radar  # noqa: E402
+from srcf_uav_converters.pose_track import heading_to_yaw  # noqa: E402
+from srcf_uav_converters.sample_geometry import (box_to_2d, points_in_box, project,  # noqa: E402
+                                                 radar_rcs, radar_to_platform)
 
 try:
     from . import _recording_factory as rf
@@ -20,7 +27,7 @@ QUIET = dict(show_progress=False)
 
 
 def _cfg(**kw):
-    return uc.load_config(options={**QUIET, **kw})
+    return load_config(options={**QUIET, **kw})
 
 
 def _convert(src, out, strict=False, **kw):
@@ -29,7 +36,7 @@ def _convert(src, out, strict=False, **kw):
 
 def _all_samples(out, tag='uav'):
     res = {}
-    for s in uc.SPLITS:
+    for s in SPLITS:
         d = mmengine.load(str(out / f'{tag}_infos_{s}.pkl'))
         res[s] = d
     return res
@@ -71,7 +78,7 @@ def test_round_trip_box_pose_velocity(converted):
         x, y, z, bl, bw, bh, byaw = inst['bbox_3d']
         assert np.allclose([x, y, z + bh / 2], pos[0], atol=0.01), (inst['bbox_3d'], pos)
         assert (bl, bw, bh) == pytest.approx((l, w, h))
-        assert abs(uc.wrap_angle(byaw - yaw[0])) < 1e-3
+        assert abs(wrap_angle(byaw - yaw[0])) < 1e-3
         assert -math.pi <= byaw < math.pi
         assert np.allclose(inst['velocity'], vel[:2], atol=2e-3)
         assert inst['velocity_z'] == pytest.approx(vel[2], abs=2e-3)
@@ -93,7 +100,7 @@ def test_geodesic_log_needs_grid_correction(tmp_path, grid_correction):
     for smp in samples.values():
         pos, vel, yaw = truth.pose([int(smp['token'].rsplit('_', 1)[1])])
         b = smp['instances'][0]['bbox_3d']
-        yaw_err.append(abs(uc.wrap_angle(b[6] - yaw[0])))
+        yaw_err.append(abs(wrap_angle(b[6] - yaw[0])))
         vel_err.append(np.abs(np.array(smp['instances'][0]['velocity']) - vel[:2]).max())
         pos_err.append(np.abs(np.array(b[:3]) + [0, 0, b[5] / 2] - pos[0]).max())
     assert max(pos_err) < 0.01
@@ -113,7 +120,7 @@ def test_yaw_crosses_wrap(converted):
 def test_info_structure(converted):
     truth, out, _, samples = converted
     d = _all_samples(out)
-    for s in uc.SPLITS:
+    for s in SPLITS:
         meta = d[s]['metainfo']
         assert meta['dataset'] == 'srcf-uav' and meta['classes'] == ('uav',)
         assert meta['categories'] == {'uav': 0} and meta['info_version'] == '1.0'
@@ -182,10 +189,10 @@ def test_radar_point_on_drone_inside_box(converted):
         newest = pts[pts[:, 5] == 0]
         drone = newest[np.abs(newest[:, 3] - sp.drone_rcs_db) < 1e-3]
         assert len(drone) == 1
-        assert uc.points_in_box(drone[:, :3], inst['bbox_3d'], 0.0).all()
+        assert points_in_box(drone[:, :3], inst['bbox_3d'], 0.0).all()
         clutter = newest[np.abs(newest[:, 3] - sp.clutter_rcs_db) < 1e-3]
         assert np.allclose(clutter[0, :3], np.array(sp.clutter) + sp.radar_offset, atol=1e-4)
-        assert not uc.points_in_box(clutter[:, :3], inst['bbox_3d'], 0.3).any()
+        assert not points_in_box(clutter[:, :3], inst['bbox_3d'], 0.3).any()
         assert 1 <= inst['num_radar_pts'] <= 4
 
 
@@ -193,14 +200,14 @@ def test_rcs_hand_case():
     pts = np.array([[0, 10, 0, 1.5, 20.0, 5.0],   # range 10: rcs = 20 - 86 + 40
                     [3, 4, 0, -2.0, 10.0, 5.0],   # range 5
                     [0, 0, 0, 0.0, 7.0, 5.0]])    # range 0 -> floor 0.01 m
-    rcs = uc.radar_rcs(pts, 86.0, 0.01)
+    rcs = radar_rcs(pts, 86.0, 0.01)
     assert rcs[0] == pytest.approx(-26.0)
     assert rcs[1] == pytest.approx(10 - 86 + 40 * math.log10(5))
     assert rcs[2] == pytest.approx(7 - 86 - 80)
     T = np.eye(4)
     T[:3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]   # radar turned 90 deg left
     T[:3, 3] = [1, 2, 3]
-    out = uc.radar_to_platform(pts, T, -0.1, 86.0, 0.01)
+    out = radar_to_platform(pts, T, -0.1, 86.0, 0.01)
     assert out.shape == (3, 6) and out.dtype == np.float32
     assert np.allclose(out[0, :3], [-10 + 1, 0 + 2, 3])
     assert np.allclose(out[:, 4], pts[:, 3]) and np.allclose(out[:, 5], -0.1)
@@ -212,27 +219,27 @@ def test_bbox_2d_hand_case():
     c2p = rf.cam2platform(0.0, (0, 0, 0))
     l2c = np.linalg.inv(c2p)
     box = [0.0, 10.0, -0.5, 1.0, 1.0, 1.0, 0.0]    # corners x +-0.5, y 9.5..10.5, z +-0.5
-    b = uc.box_to_2d(box, K, l2c, 100, 80, 0.1)
+    b = box_to_2d(box, K, l2c, 100, 80, 0.1)
     e = 100 * 0.5 / 9.5
     assert np.allclose(b, [50 - e, 40 - e, 50 + e, 40 + e])
     # rotated by 90 deg: same corners (square footprint)
-    assert np.allclose(uc.box_to_2d(box[:6] + [math.pi / 2], K, l2c, 100, 80, 0.1), b)
+    assert np.allclose(box_to_2d(box[:6] + [math.pi / 2], K, l2c, 100, 80, 0.1), b)
     # clipped on the right: centre at x = 4.5 -> right edge u = 50 + 100 * 5 / 9.5 > 100
-    b2 = uc.box_to_2d([4.5] + box[1:], K, l2c, 100, 80, 0.1)
+    b2 = box_to_2d([4.5] + box[1:], K, l2c, 100, 80, 0.1)
     assert b2[2] == 100 and b2[0] == pytest.approx(50 + 100 * 4.0 / 10.5)
-    uv, depth = uc.project(K, l2c, np.array([[0.0, 10.0, 0.0]]))
+    uv, depth = project(K, l2c, np.array([[0.0, 10.0, 0.0]]))
     assert np.allclose(uv, [[50, 40]]) and depth[0] == pytest.approx(10)
 
 
 def test_points_in_box_margin_and_yaw():
     box = [0.0, 0.0, 0.0, 2.0, 1.0, 1.0, math.pi / 2]   # long axis along y
     pts = np.array([[0, 0.9, 0.5], [0.9, 0, 0.5], [0, 0, -0.1], [0, 0, 1.05]])
-    assert uc.points_in_box(pts, box, 0.0).tolist() == [True, False, False, False]
-    assert uc.points_in_box(pts, box, 0.45).tolist() == [True, True, True, True]
+    assert points_in_box(pts, box, 0.0).tolist() == [True, False, False, False]
+    assert points_in_box(pts, box, 0.45).tolist() == [True, True, True, True]
 
 
 def test_heading_to_yaw_literal_and_grid():
-    assert uc.heading_to_yaw([0.0, 90.0, 180.0, 270.0]) == pytest.approx(
+    assert heading_to_yaw([0.0, 90.0, 180.0, 270.0]) == pytest.approx(
         [math.pi / 2, 0.0, -math.pi / 2, -math.pi])
     from srcf_uav_converters.geo import PlatformFrame
     fr = PlatformFrame(22.3, 114.17, 10.0)
@@ -254,21 +261,21 @@ def test_assign_blocks():
 
 def test_key_grid_and_selection():
     cam = 10 ** 9 * 100 + np.round(np.arange(60) * 1e9 / 30).astype(np.int64)
-    grid, idx = uc.key_grid(cam, 5.0, 30.0, 0.5)
+    grid, idx = key_grid(cam, 5.0, 30.0, 0.5)
     assert idx.tolist() == list(range(0, 60, 6))
-    hist, msg, _ = uc.select_history(cam, 12, 3, 2, 30.0, 0.5)
+    hist, msg, _ = select_history(cam, 12, 3, 2, 30.0, 0.5)
     assert hist == [10, 8, 6] and msg is None
-    hist, msg, _ = uc.select_history(cam, 4, 3, 2, 30.0, 0.5)
+    hist, msg, _ = select_history(cam, 4, 3, 2, 30.0, 0.5)
     assert hist is None and 'only 2' in msg
     # one dropped frame at stride 2 (and 3) makes a gap of stride + 1 periods: caught
     for stride in (2, 3):
         dropped = np.delete(cam, 20)
-        hist, msg, bad = uc.select_history(dropped, 24, 3, stride, 30.0, 0.5)
+        hist, msg, bad = select_history(dropped, 24, 3, stride, 30.0, 0.5)
         assert hist is None and 'history frame is missing' in msg
     radar = 10 ** 9 * 100 + np.arange(20) * 10 ** 8
-    sel, msg = uc.select_radar(radar, int(cam[12]), 4, 0.0, 0.5)
+    sel, msg = select_radar(radar, int(cam[12]), 4, 0.0, 0.5)
     assert sel == [4, 3, 2, 1]
-    sel, msg = uc.select_radar(radar[[0, 1, 2, 4]], int(radar[4]) + 1, 4, 0.0, 0.35)
+    sel, msg = select_radar(radar[[0, 1, 2, 4]], int(radar[4]) + 1, 4, 0.0, 0.35)
     assert sel is None and 'old' in msg
 
 
@@ -329,7 +336,7 @@ def test_splits_disjoint_and_cover_conditions(multi):
 def test_missing_condition_warns(tmp_path):
     rf.make_recording(tmp_path / 'src', rf.FactorySpec(duration_s=3.0))
     summary = _convert(tmp_path / 'src', tmp_path / 'out', block_s=100.0, min_blocks_per_split=0)
-    empty = [s for s in uc.SPLITS if summary['per_split'][s]['samples'] == 0]
+    empty = [s for s in SPLITS if summary['per_split'][s]['samples'] == 0]
     assert len(empty) == 2
     assert sum('has no sample' in w for w in summary['warnings']) == 2
 
@@ -342,7 +349,7 @@ def test_cli_and_summary(tmp_path, capsys):
                       '--extra-tag', 'tiny', '--cfg-options', 'block_s=100.0',
                       'min_blocks_per_split=0', 'key_hz=2.5'])
     text = capsys.readouterr().out
-    for s in uc.SPLITS:
+    for s in SPLITS:
         assert (out / f'tiny_infos_{s}.pkl').is_file()
     summ = json.loads((out / 'tiny_summary.json').read_text())
     assert summ['recordings'][0]['key_candidates'] == 8     # 2.5 Hz over 3 s
@@ -356,7 +363,7 @@ def test_clock_offset_null_warns(tmp_path):
     summary = _convert(tmp_path / 'src', tmp_path / 'out', block_s=100.0, min_blocks_per_split=0)
     assert any('clock_offset_s is null' in w for w in summary['warnings'])
     assert summary['totals']['kept'] == 13
-    assert 'clock_offset_s is null' in uc.format_summary(summary)
+    assert 'clock_offset_s is null' in format_summary(summary)
 
 
 def test_outside_fov_configurable(tmp_path):
@@ -375,7 +382,7 @@ def test_short_recording_still_reaches_every_split(tmp_path):
     rf.make_recording(tmp_path / 'src', rf.FactorySpec(duration_s=6.0))
     _convert(tmp_path / 'src', tmp_path / 'out', block_s=100.0)
     d = _all_samples(tmp_path / 'out')
-    assert all(len(d[s]['data_list']) > 0 for s in uc.SPLITS)
+    assert all(len(d[s]['data_list']) > 0 for s in SPLITS)
 
 
 def test_dataset_stats_tool_counts_what_the_converter_counts(converted, load_tool):
@@ -383,7 +390,7 @@ def test_dataset_stats_tool_counts_what_the_converter_counts(converted, load_too
     ``num_radar_pts`` (same box test, the converter's margin by default)."""
     stats = load_tool('dataset_stats')
     truth, out, _, samples = converted
-    files = [str(out / f'uav_infos_{s}.pkl') for s in uc.SPLITS]
+    files = [str(out / f'uav_infos_{s}.pkl') for s in SPLITS]
     pts, pix = stats.collect(files, [0.0, 10.0, 20.0, 40.0])
     insts = [smp['instances'][0] for smp in samples.values()]
     assert sum(len(v) for v in pix.values()) == len(insts)

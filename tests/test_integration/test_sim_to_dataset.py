@@ -15,7 +15,9 @@ from mmengine.registry import init_default_scope
 
 from srcf_uav.recording import Recording, list_recordings
 from srcf_uav_converters import simulate, uav_converter
+from srcf_uav_converters.converter_config import load_config
 from srcf_uav_converters.drones import get_drone
+from srcf_uav_converters.sample_geometry import points_in_box
 from srcf_uav_converters.simulator.camera import CameraModel
 from srcf_uav_converters.simulator.scene import build_scene
 from srcf_uav_converters.simulator.state import DroneState
@@ -33,7 +35,7 @@ def converted(tmp_path_factory):
                    '--seed', '3', '--num-recordings', '1', '--duration-s', '6',
                    '--cfg-options', f'image_size=({WIDTH},{HEIGHT})', 'camera_fps=10.0',
                    "drone_list=['m350rtk']", 'radar.noise=False'])
-    cfg = uav_converter.load_config(options=dict(
+    cfg = load_config(options=dict(
         show_progress=False, split_ratios=dict(train=1.0, val=0.0, test=0.0)))
     uav_converter.convert(tmp / 'recordings', tmp, 'uav', cfg, verbose=False)
     rec = Recording(list_recordings(tmp / 'recordings')[0])
@@ -117,7 +119,7 @@ def test_radar_point_on_drone_lands_in_box(converted):
         i = int(np.argmin(np.abs(truth['t'] - truth['radar_t'][j])))
         tilt = max(abs(float(truth['pitch'][i])), abs(float(truth['roll'][i])))
         margin = 0.05 + max(l, w) / 2 * np.sin(tilt)
-        inside = uav_converter.points_in_box(sweep_pts[:, :3], box_then, margin=margin)
+        inside = points_in_box(sweep_pts[:, :3], box_then, margin=margin)
         hits += bool(inside.any())
         # and the key-time box is that position carried on by the velocity for -dt
         v = np.array(inst['velocity'] + [inst['velocity_z']])

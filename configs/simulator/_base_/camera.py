@@ -1,18 +1,22 @@
 # Camera model of the simulator: the Azure Kinect DK colour camera (1920 x 1080, 30 fps,
 # rational-polynomial lens; shared/reference/sensors.md). Read by
-# data_converters/simulator/camera.py (CameraModel). Radiances are linear, relative to a
-# white diffuse surface under full sun (= 1); colours given as sRGB 0-255 are converted to
-# linear albedo / radiance. Figures marked (estimate) have no direct source.
+# data_converters/simulator/camera.py (CameraModel) and its parts in the same folder:
+# lens.py, exposure.py, background.py, drone_render.py, sensor.py (each section below names
+# its module). Radiances are linear, relative to a white diffuse surface under full sun
+# (= 1); colours given as sRGB 0-255 are converted to linear albedo / radiance
+# (colour.py). Figures marked (estimate) have no direct source.
 camera = dict(
     fps=30.0,  # the exposure is capped by the frame period 1 / fps
-    # Auto exposure: t_exp * gain = reference_exposure_s / light_level, the exposure capped
-    # at the frame period, then analog gain up to max_gain; what is left under-exposes.
+    # Auto exposure (exposure.py): t_exp * gain = reference_exposure_s / light_level, the
+    # exposure capped at the frame period, then analog gain up to max_gain; what is left
+    # under-exposes.
     exposure=dict(
         reference_exposure_s=0.0015,  # sunny exposure (sensors.md: ~1-2 ms)
         min_exposure_s=0.0001,
         max_gain=4.0,  # (estimate) analog gain cap, night images stay dark
         exposure_scale=1.0,  # signal of a white diffuse surface at full compensation
     ),
+    # Lens (lens.py): projection, view rays, PSF.
     near_clip_m=0.05,  # drone parts closer than this to the camera plane are not drawn
     # Projections are only trusted inside the lens model's monotonic region: the undistorted
     # radius of the image border times this margin.
@@ -20,6 +24,7 @@ camera = dict(
     optics_blur_sigma_px=0.5,  # lens PSF (Gaussian sigma, px at 1920 wide; scaled)
     reference_width_px=1920,  # the resolution pixel-sized figures refer to
     # --------------------------------------------------------------- drone rendering
+    # (drone_render.py)
     drone=dict(
         supersample=4,  # anti-aliasing factor of the local patch
         # cap of supersampled patch area * sub-frames (near / blurred drones: lower factor)
@@ -57,14 +62,15 @@ camera = dict(
         ),
         mavic3e=dict(),
     ),
-    # LED glow: core = optics PSF, bloom = wide veiling glare around bright emitters
+    # LED glow (lens.py): core = optics PSF, bloom = wide veiling glare around bright
+    # emitters (LEDs, stars, far lights)
     bloom=dict(core_sigma_px=0.7, bloom_sigma_px=3.0, bloom_fraction=0.08),
-    motion_blur=dict(
+    motion_blur=dict(  # sub-frame instants over the exposure (exposure.py)
         enabled=True,
         px_per_sample=1.5,  # one sub-frame render per this many px of image motion
         max_samples=12,
     ),
-    # Sensor noise: the "unprocessing" model (Brooks et al. 2019) in linear space,
+    # Sensor noise (sensor.py): the "unprocessing" model (Brooks et al. 2019) in linear space,
     # variance = shot * x + read with shot ~ logU(shot_min, shot_max),
     # ln(read) = read_slope ln(shot) + read_intercept + N(0, read_sigma); drawn per frame;
     # shot scales with the analog gain, read with gain^2.
@@ -78,6 +84,7 @@ camera = dict(
         normal_bank_extra=0.25,
     ),
     # --------------------------------------------------------------- background
+    # (background.py)
     background=dict(
         seed=1234,  # procedural textures are static per recording; this fixes them
         texture_size=256,  # periodic noise tile (px)
@@ -111,6 +118,7 @@ camera = dict(
         far_light_color=(255, 190, 110),
     ),
     # --------------------------------------------------------------- lighting
+    # (exposure.py: exposure, shading; background.py: sky, clouds, windows, lights)
     # light_level: light relative to sunny (sensors.md estimates); ambient / sun: irradiance
     # terms of diffuse shading (sun along sun_azimuth_deg compass / sun_elevation_deg);
     # sky colours are radiances relative to the light level; window_lit_frac: share of lit

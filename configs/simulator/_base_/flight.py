@@ -43,7 +43,7 @@ flight = dict(
 )
 
 log = dict(
-    # CSV export layout written (data_converters/dji_log.py LAYOUTS): airdata |
+    # CSV export layout written (data_converters/dji_log_layouts.py LAYOUTS): airdata |
     # dji-log-parser | flightreader
     csv_layout='airdata',
     units='imperial',             # imperial | metric (airdata, flightreader; dji-log-parser SI)

@@ -1,29 +1,7 @@
-"""DJI flight logs as CSV exports: one in-memory form, three export layouts read and written.
-
-Layouts (shared/reference/real-formats.md), detected from the header by
-:func:`detect_layout`:
-
-* ``airdata`` -- the Airdata export, imperial or metric: units in parentheses
-  (``height_above_takeoff(feet)``, ``xSpeed(mph)``, ``(meters)``, ``(m/s)``); six header
-  names start with a space; ``datetime(utc)`` has 1 s resolution so sub-second time comes
-  from ``time(millisecond)``; ``compass_heading`` 0-360 deg; ``gpslevel`` 0-5.
-* ``dji-log-parser`` -- the open-source CLI's CSV: ``CUSTOM.dateTime`` (UTC, RFC 3339),
-  ``OSD.flyTime`` (s), ``OSD.latitude/longitude``, ``OSD.height`` (relative to home),
-  ``OSD.altitude`` (= height + ``HOME.altitude``), ``OSD.xSpeed/ySpeed/zSpeed`` (m/s),
-  ``OSD.pitch/roll/yaw`` (yaw -180..180), ``OSD.gpsNum``, ``OSD.gpsLevel``; no units in
-  the header (SI).
-* ``flightreader`` -- FlightReader / PhantomHelp: an optional first line ``sep=,`` (or
-  ``sep=;``), units in brackets (``OSD.height [m]``, ``OSD.xSpeed [MPH]``),
-  ``CUSTOM.updateTime [epoch]`` in milliseconds since the Unix epoch, optional RTK columns
-  ``RTK.aircraftLatitude``, ``RTK.aircraftLongitude``, ``RTK.aircraftHeight [m]`` that are
-  preferred row by row where valid (finite, inside the WGS84 range, not 0/0); a file
-  separated by ``;`` (or a tab) writes decimal commas.
-
-Common to all: header names are stripped before matching; a column without a unit is SI
-(m, m/s, deg); a unit the reader does not know raises :class:`RecordingError` naming the
-file and the column; velocities are NED (x = north, y = east, z = down); the log rate is
-inferred from the data (:attr:`FlightLog.rate_hz`); ``gps_level`` is kept for the
-converter's filter. Errors name the file, the column and the file line (``row N``).
+"""Readers of the DJI CSV export layouts (:data:`~srcf_uav_converters.dji_log_layouts.LAYOUTS`)
+into a :class:`~srcf_uav_converters.dji_log_layouts.FlightLog`: the layout detected from the
+header (:func:`detect_layout`, :func:`read_flight_log`), the cells parsed with their units,
+rows without a time, position, velocity or heading dropped and counted (:func:`clean_log`).
 
 Absolute time from a whole-second stamp plus an elapsed-time column (Airdata's ms column,
 dji-log-parser's ``OSD.flyTime`` when ``CUSTOM.dateTime`` has no fraction): the log start
@@ -35,124 +13,20 @@ less than one row period, which the recording's clock offset (meta.json) absorbs
 import csv
 import io
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
-from .recording import RecordingError
+from srcf_uav.recording import RecordingError
 
-# Unit name (lower case, as written in headers) -> factor to SI (m, m/s, deg, s).
-UNIT_FACTORS = {
-    'feet': 0.3048, 'ft': 0.3048, 'meters': 1.0, 'metres': 1.0, 'm': 1.0,
-    'mph': 0.44704, 'm/s': 1.0, 'kmh': 1 / 3.6, 'km/h': 1 / 3.6, 'kph': 1 / 3.6,
-    'ft/s': 0.3048, 'knots': 1852.0 / 3600.0, 'kn': 1852.0 / 3600.0,
-    'degrees': 1.0, 'deg': 1.0, 'millisecond': 1e-3, 'ms': 1e-3, 's': 1.0, 'sec': 1.0,
-    'seconds': 1.0, 'v': 1.0,
-}
-EPOCH_UNIT = 'epoch'          # FlightReader's ``CUSTOM.updateTime [epoch]``: ms since 1970
-MS_PER_S = 1000.0             # unit conversion, not a knob
-US_PER_S = 1_000_000          # microseconds per second (datetime resolution)
-_HEADER_RE = re.compile(r'^\s*([^()\[\]]+?)\s*(?:[(\[]\s*([^)\]]*?)\s*[)\]])?\s*$')
+from .dji_log_layouts import (_SEPARATORS, EPOCH_UNIT, MS_PER_S, NO_GPS_LEVEL,
+                              RTK_OSD_ALT_TOLERANCE_M, US_PER_S, FlightLog, parse_header,
+                              unit_factor)
+
 _SEP_LINE_RE = re.compile(r'^\s*"?sep=(.)"?\s*$')
-_SEPARATORS = (',', ';', '\t')
-LAYOUTS = ('airdata', 'dji-log-parser', 'flightreader')
-_LOG_ARRAYS = ('t', 'lat', 'lon', 'alt', 'vel_ned', 'heading_deg', 'pitch_deg', 'roll_deg',
-               'gps_level')
-
-# FlightLog.issues reasons that count rows kept (reordered or flagged), not dropped:
-# ``unordered_time`` rows sorted; ``no_gps_level`` rows with a blank GPS-level cell, read as
-# level 0 (below any ``min_gps_level``, so the converter's pose filter ignores them);
-# ``rtk_osd_altitude_mismatch`` rows with both an RTK and an OSD altitude when the two
-# disagree (see RTK_OSD_ALT_TOLERANCE_M). Every other reason counts dropped rows.
-KEPT_ROW_ISSUES = ('unordered_time', 'no_gps_level', 'rtk_osd_altitude_mismatch')
-NO_GPS_LEVEL = 0              # the level of a row whose GPS-level cell is blank
-# FlightReader RTK columns: ``RTK.aircraftHeight`` and ``OSD.altitude`` are both taken as
-# metres above sea level in the datum of calib.json's origin alt (the RTK height is used
-# where valid). On the rows with both, a median |RTK - OSD| above this (m) means they are
-# not (e.g. an ellipsoidal RTK height against an MSL home altitude: the geoid undulation is
-# tens of metres; barometric OSD drift stays within a few metres), so the issue
-# ``rtk_osd_altitude_mismatch`` and a warning with the median difference are recorded.
-RTK_OSD_ALT_TOLERANCE_M = 5.0
-
-# Writer filler: values of export columns that the readers (and the converter) do not use,
-# written only so that the files look like real exports.
-FILL_SATELLITES = 20              # Airdata ``satellites`` / OSD.gpsNum
-FILL_VOLTAGE_V = '15.4'           # Airdata ``voltage(v)``
-FILL_RC_STICK = 1024              # Airdata ``rc_*`` sticks at neutral
-FILL_BATTERY_PERCENT = 80         # Airdata ``battery_percent`` / BATTERY.chargeLevel
-FILL_ZERO = '0.0'                 # Airdata sonar / ground elevation / gimbal pitch, vpsHeight
-FILL_AIRDATA_FLYC_STATE = 'P-GPS'
-FILL_OSD_FLYC_STATE = 'GPSAtti'   # dji-log-parser OSD.flycState
-FILL_DRONE_TYPE = 'Mavic3Enterprise'   # dji-log-parser OSD.droneType
-
-
-@dataclass
-class FlightLog:
-    """A drone log in SI units on the drone's clock.
-
-    Arrays are (N,) unless noted: ``t`` UTC seconds (float64, drone clock); ``lat``, ``lon``
-    degrees; ``alt`` metres above sea level; ``vel_ned`` (N, 3) m/s; ``heading_deg`` 0-360
-    clockwise from north; ``pitch_deg``, ``roll_deg``; ``gps_level`` int 0-5.
-    ``issues`` counts rows the reader dropped, reordered or flagged, by reason (the kept
-    ones: :data:`KEPT_ROW_ISSUES`); ``warnings`` says in words what a count cannot (each
-    starts with its reason); ``sources`` counts the rows by position source (``rtk`` /
-    ``osd``; only for layouts with RTK columns); ``columns`` names the header each field
-    was read from.
-    """
-    t: np.ndarray
-    lat: np.ndarray
-    lon: np.ndarray
-    alt: np.ndarray
-    vel_ned: np.ndarray
-    heading_deg: np.ndarray
-    pitch_deg: np.ndarray
-    roll_deg: np.ndarray
-    gps_level: np.ndarray
-    layout: str = 'airdata'
-    path: str = ''
-    issues: Dict[str, int] = field(default_factory=dict)
-    sources: Dict[str, int] = field(default_factory=dict)
-    columns: Dict[str, str] = field(default_factory=dict)
-    warnings: List[str] = field(default_factory=list)
-
-    def __len__(self):
-        return len(self.t)
-
-    @property
-    def rate_hz(self) -> float:
-        """The log rate inferred from the data (median row interval)."""
-        if len(self.t) < 2:
-            return float('nan')
-        return float(1.0 / np.median(np.diff(self.t)))
-
-    def select(self, mask: np.ndarray) -> 'FlightLog':
-        kw = {k: getattr(self, k)[mask] for k in _LOG_ARRAYS}
-        return FlightLog(layout=self.layout, path=self.path, issues=dict(self.issues),
-                         sources=dict(self.sources), columns=dict(self.columns),
-                         warnings=list(self.warnings), **kw)
-
-
-def parse_header(name: str):
-    """``' xSpeed(mph)'`` -> ``('xSpeed', 'mph')``; ``'OSD.height [m]'`` ->
-    ``('OSD.height', 'm')``; no unit -> ``(name, None)``."""
-    m = _HEADER_RE.match(name)
-    if not m:
-        return name.strip(), None
-    return m.group(1).strip(), (m.group(2).strip() if m.group(2) is not None else None)
-
-
-def unit_factor(unit: Optional[str], path, column: str) -> float:
-    """Factor from ``unit`` to SI; ``None`` (no unit in the header) is SI already."""
-    if unit is None:
-        return 1.0
-    f = UNIT_FACTORS.get(unit.strip().lower())
-    if f is None:
-        raise RecordingError(path, column, f'cannot parse unit {unit!r}; known units: '
-                                           f'{sorted(UNIT_FACTORS)}')
-    return f
 
 
 # ----------------------------------------------------------------------------- tables
@@ -264,12 +138,6 @@ def _start_plus_elapsed(secs: np.ndarray, elapsed: np.ndarray, path, column: str
     return start + elapsed
 
 
-def _whole_second(t: float) -> int:
-    """The UTC second of ``t`` at the logs' millisecond resolution (so that a stamp and the
-    millisecond columns written from the same ``t`` agree)."""
-    return int(round(t * MS_PER_S)) // int(MS_PER_S)
-
-
 def _gps_level(tab: _Table, entry, issues: Dict[str, int]) -> np.ndarray:
     """(R,) int GPS levels; a blank cell is :data:`NO_GPS_LEVEL`, counted as
     ``no_gps_level`` in ``issues``."""
@@ -281,78 +149,8 @@ def _gps_level(tab: _Table, entry, issues: Dict[str, int]) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- Airdata
-AIRDATA_COLUMNS_IMPERIAL = [
-    'time(millisecond)', 'datetime(utc)', 'latitude', 'longitude',
-    'height_above_takeoff(feet)', 'height_above_ground_at_drone_location(feet)',
-    'ground_elevation_at_drone_location(feet)', 'altitude_above_seaLevel(feet)',
-    'height_sonar(feet)', 'speed(mph)', 'distance(feet)', 'satellites', 'gpslevel',
-    'voltage(v)', 'max_altitude(feet)', 'max_ascent(feet)', 'max_speed(mph)',
-    'max_distance(feet)', ' xSpeed(mph)', ' ySpeed(mph)', ' zSpeed(mph)',
-    ' compass_heading(degrees)', ' pitch(degrees)', ' roll(degrees)', 'isPhoto', 'isVideo',
-    'rc_elevator', 'rc_aileron', 'rc_throttle', 'rc_rudder', 'gimbal_heading(degrees)',
-    'gimbal_pitch(degrees)', 'battery_percent', 'altitude(feet)', 'ascent(feet)',
-    'flycState', 'message']
-_METRIC = {'feet': 'meters', 'mph': 'm/s'}
 AIRDATA_REQUIRED = ('time', 'datetime', 'latitude', 'longitude', 'altitude_above_seaLevel',
                     'xSpeed', 'ySpeed', 'zSpeed', 'compass_heading', 'pitch', 'roll', 'gpslevel')
-
-
-def airdata_columns(units: str = 'imperial'):
-    if units == 'imperial':
-        return list(AIRDATA_COLUMNS_IMPERIAL)
-    if units != 'metric':
-        raise ValueError(f'units must be imperial or metric, got {units!r}')
-    out = []
-    for c in AIRDATA_COLUMNS_IMPERIAL:
-        for a, b in _METRIC.items():
-            c = c.replace(f'({a})', f'({b})')
-        out.append(c)
-    return out
-
-
-def _length_speed_factors(units: str):
-    """SI -> written unit factors (length, speed) for ``imperial`` | ``metric``."""
-    if units not in ('imperial', 'metric'):
-        raise ValueError(f'units must be imperial or metric, got {units!r}')
-    if units == 'imperial':
-        return 1.0 / UNIT_FACTORS['feet'], 1.0 / UNIT_FACTORS['mph']
-    return 1.0, 1.0
-
-
-def write_airdata_csv(path, log: FlightLog, units: str = 'imperial',
-                      takeoff_alt: Optional[float] = None, home_xyz=None):
-    """Write ``log`` as an Airdata export. ``t`` must start on a whole UTC second for the
-    reader to recover sub-second time exactly (see the module docstring)."""
-    cols = airdata_columns(units)
-    f_len, f_spd = _length_speed_factors(units)
-    t0 = float(log.t[0])
-    takeoff_alt = float(log.alt[0]) if takeoff_alt is None else float(takeoff_alt)
-    speed = np.linalg.norm(log.vel_ned[:, :2], axis=1)
-    max_alt = np.maximum.accumulate(log.alt - takeoff_alt)
-    max_spd = np.maximum.accumulate(speed)
-    dist = np.zeros(len(log)) if home_xyz is None else np.linalg.norm(
-        np.asarray(home_xyz)[:, :2], axis=1)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator='\n')
-    w.writerow(cols)
-    for i in range(len(log)):
-        ms = int(round((log.t[i] - t0) * MS_PER_S))
-        stamp = datetime.fromtimestamp(_whole_second(log.t[i]), tz=timezone.utc)
-        h = log.alt[i] - takeoff_alt
-        row = [ms, stamp.strftime('%Y-%m-%d %H:%M:%S'), f'{log.lat[i]:.10f}',
-               f'{log.lon[i]:.10f}', f'{h * f_len:.4f}', f'{h * f_len:.4f}', FILL_ZERO,
-               f'{log.alt[i] * f_len:.4f}', FILL_ZERO, f'{speed[i] * f_spd:.4f}',
-               f'{dist[i] * f_len:.4f}', FILL_SATELLITES, int(log.gps_level[i]),
-               FILL_VOLTAGE_V, f'{max_alt[i] * f_len:.4f}', f'{max_alt[i] * f_len:.4f}',
-               f'{max_spd[i] * f_spd:.4f}', f'{np.max(dist[:i + 1]) * f_len:.4f}',
-               f'{log.vel_ned[i, 0] * f_spd:.4f}', f'{log.vel_ned[i, 1] * f_spd:.4f}',
-               f'{log.vel_ned[i, 2] * f_spd:.4f}', f'{log.heading_deg[i] % 360.0:.4f}',
-               f'{log.pitch_deg[i]:.4f}', f'{log.roll_deg[i]:.4f}', 0, 0,
-               *([FILL_RC_STICK] * 4), f'{log.heading_deg[i] % 360.0:.1f}', FILL_ZERO,
-               FILL_BATTERY_PERCENT, f'{h * f_len:.4f}', f'{max_alt[i] * f_len:.4f}',
-               FILL_AIRDATA_FLYC_STATE, '']
-        w.writerow(row)
-    Path(path).write_text(buf.getvalue())
 
 
 def _whole_seconds(tab: _Table, entry) -> np.ndarray:
@@ -576,98 +374,6 @@ def _rtk_osd_altitude_check(rtk_alt: np.ndarray, osd_alt: np.ndarray, rtk_ok: np
         'where valid, the OSD altitude elsewhere, so positions jump between them')
 
 
-# ----------------------------------------------------------------------------- writers
-def _iso_ms(t: float) -> str:
-    ms = int(round(t * MS_PER_S))
-    s, rem = divmod(ms, int(MS_PER_S))
-    return datetime.fromtimestamp(s, tz=timezone.utc).strftime('%Y-%m-%dT%H:%M:%S') + \
-        f'.{rem:03d}Z'
-
-
-def write_dji_log_parser_csv(path, log: FlightLog, subsecond: bool = True,
-                             home_alt: Optional[float] = None):
-    """Write ``log`` as dji-log-parser's CSV (SI, yaw -180..180). ``subsecond`` False
-    writes whole-second ``CUSTOM.dateTime`` stamps (the reader then uses ``OSD.flyTime``;
-    ``t`` must start on a whole second for an exact round trip)."""
-    home = float(log.alt[0]) if home_alt is None else float(home_alt)
-    cols = ['CUSTOM.dateTime', 'OSD.flyTime', 'OSD.latitude', 'OSD.longitude', 'OSD.height',
-            'OSD.heightMax', 'OSD.vpsHeight', 'OSD.altitude', 'OSD.xSpeed', 'OSD.ySpeed',
-            'OSD.zSpeed', 'OSD.pitch', 'OSD.roll', 'OSD.yaw', 'OSD.flycState', 'OSD.gpsNum',
-            'OSD.gpsLevel', 'OSD.droneType', 'HOME.latitude', 'HOME.longitude',
-            'HOME.altitude', 'BATTERY.chargeLevel']
-    t0 = float(log.t[0])
-    h = log.alt - home
-    h_max = np.maximum.accumulate(h)
-    yaw = (np.asarray(log.heading_deg) + 180.0) % 360.0 - 180.0
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator='\n')
-    w.writerow(cols)
-    for i in range(len(log)):
-        stamp = (_iso_ms(log.t[i]) if subsecond else datetime.fromtimestamp(
-            _whole_second(log.t[i]), tz=timezone.utc).strftime('%Y-%m-%dT%H:%M:%SZ'))
-        w.writerow([stamp, f'{log.t[i] - t0:.3f}', f'{log.lat[i]:.10f}', f'{log.lon[i]:.10f}',
-                    f'{h[i]:.4f}', f'{h_max[i]:.4f}', FILL_ZERO, f'{log.alt[i]:.4f}',
-                    f'{log.vel_ned[i, 0]:.4f}', f'{log.vel_ned[i, 1]:.4f}',
-                    f'{log.vel_ned[i, 2]:.4f}', f'{log.pitch_deg[i]:.4f}',
-                    f'{log.roll_deg[i]:.4f}', f'{yaw[i]:.4f}', FILL_OSD_FLYC_STATE,
-                    FILL_SATELLITES, int(log.gps_level[i]), FILL_DRONE_TYPE,
-                    f'{log.lat[0]:.10f}', f'{log.lon[0]:.10f}', f'{home:.4f}',
-                    FILL_BATTERY_PERCENT])
-    Path(path).write_text(buf.getvalue())
-
-
-def write_flightreader_csv(path, log: FlightLog, units: str = 'imperial', sep: str = ',',
-                           rtk: Optional[np.ndarray] = None, sep_line: bool = True,
-                           home_alt: Optional[float] = None):
-    """Write ``log`` as a FlightReader / PhantomHelp CSV: ``sep=`` first line (with
-    ``sep_line``), units in brackets (``imperial``: ft, MPH; ``metric``: m, m/s),
-    ``CUSTOM.updateTime [epoch]`` in ms; a separator other than ``,`` writes decimal
-    commas. ``rtk`` (N, 3) lat, lon, height adds the RTK columns (NaN rows are written
-    empty, as a float solution would leave them); the log's positions go to OSD.*."""
-    if sep not in _SEPARATORS:
-        raise ValueError(f'sep must be one of {_SEPARATORS}, got {sep!r}')
-    f_len, f_spd = _length_speed_factors(units)
-    lu, su = ('ft', 'MPH') if units == 'imperial' else ('m', 'm/s')
-    home = float(log.alt[0]) if home_alt is None else float(home_alt)
-    cols = ['CUSTOM.date [local]', 'CUSTOM.updateTime [local]', 'OSD.flyTime [s]',
-            'OSD.latitude', 'OSD.longitude', f'OSD.height [{lu}]', f'OSD.altitude [{lu}]',
-            f'OSD.hSpeed [{su}]', f'OSD.xSpeed [{su}]', f'OSD.ySpeed [{su}]',
-            f'OSD.zSpeed [{su}]', 'OSD.pitch', 'OSD.roll', 'OSD.yaw', 'OSD.yaw [360]',
-            'OSD.gpsNum', 'OSD.gpsLevel', f'HOME.altitude [{lu}]', 'CUSTOM.updateTime [epoch]']
-    if rtk is not None:
-        rtk = np.asarray(rtk, np.float64).reshape(len(log), 3)
-        cols += ['RTK.aircraftLatitude', 'RTK.aircraftLongitude', 'RTK.aircraftHeight [m]']
-    t0 = float(log.t[0])
-    yaw360 = np.asarray(log.heading_deg) % 360.0
-    yaw180 = (yaw360 + 180.0) % 360.0 - 180.0
-    hspeed = np.linalg.norm(log.vel_ned[:, :2], axis=1)
-    buf = io.StringIO()
-    w = csv.writer(buf, delimiter=sep, lineterminator='\n')
-    if sep_line:
-        buf.write(f'sep={sep}\n')
-    w.writerow(cols)
-    comma = sep != ','
-    for i in range(len(log)):
-        ms = int(round(log.t[i] * MS_PER_S))
-        local = datetime.fromtimestamp(ms // int(MS_PER_S), tz=timezone.utc)
-        row = [local.strftime('%Y/%m/%d'),
-               local.strftime('%H:%M:%S') + f'.{ms % int(MS_PER_S):03d}',
-               f'{log.t[i] - t0:.3f}', f'{log.lat[i]:.10f}', f'{log.lon[i]:.10f}',
-               f'{(log.alt[i] - home) * f_len:.4f}', f'{log.alt[i] * f_len:.4f}',
-               f'{hspeed[i] * f_spd:.4f}', f'{log.vel_ned[i, 0] * f_spd:.4f}',
-               f'{log.vel_ned[i, 1] * f_spd:.4f}', f'{log.vel_ned[i, 2] * f_spd:.4f}',
-               f'{log.pitch_deg[i]:.4f}', f'{log.roll_deg[i]:.4f}', f'{yaw180[i]:.4f}',
-               f'{yaw360[i]:.4f}', FILL_SATELLITES, int(log.gps_level[i]),
-               f'{home * f_len:.4f}', ms]
-        if rtk is not None:
-            row += ['' if not np.isfinite(v) else f'{v:.{p}f}'
-                    for v, p in zip(rtk[i], (10, 10, 4))]
-        if comma:
-            row = [str(v).replace('.', ',') for v in row]
-        w.writerow(row)
-    Path(path).write_text(buf.getvalue())
-
-
 # ----------------------------------------------------------------------------- cleaning
 def clean_log(log: FlightLog) -> FlightLog:
     """Drop rows without a time or a position, sort by time, drop duplicate stamps, then
@@ -700,8 +406,6 @@ def clean_log(log: FlightLog) -> FlightLog:
 # ----------------------------------------------------------------------------- dispatch
 READERS = {'airdata': read_airdata_csv, 'dji-log-parser': read_dji_log_parser_csv,
            'flightreader': read_flightreader_csv}
-WRITERS = {'airdata': write_airdata_csv, 'dji-log-parser': write_dji_log_parser_csv,
-           'flightreader': write_flightreader_csv}
 
 
 def detect_layout(path) -> str:
@@ -740,10 +444,3 @@ def detect_layout(path) -> str:
 def read_flight_log(path) -> FlightLog:
     """Read a DJI CSV export, detecting its layout from the header."""
     return READERS[detect_layout(path)](path)
-
-
-def write_flight_log_csv(path, log: FlightLog, layout: str = 'airdata', **kw):
-    """Write ``log`` in ``layout`` (one of ``LAYOUTS``); ``kw`` go to that writer."""
-    if layout not in WRITERS:
-        raise ValueError(f'unknown flight-log layout {layout!r}; known: {sorted(WRITERS)}')
-    WRITERS[layout](path, log, **kw)

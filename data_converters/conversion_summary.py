@@ -1,0 +1,146 @@
+"""The converter's summary: totals per split, per condition (scene, lighting, drone) and per
+skip reason, the coverage check of the splits, the clock offsets (:func:`summarize`), and the
+end-of-run table (:func:`format_summary`).
+"""
+from collections import defaultdict
+from typing import Dict, List
+
+from .converter_config import REASONS, RECORDING_REASON, SPLITS
+
+
+def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg) -> dict:
+    """Totals per split, per condition and per reason; the coverage check of the splits."""
+    totals = {'key_candidates': 0, 'kept': 0, 'skipped': {r: 0 for r in REASONS},
+              RECORDING_REASON: 0}
+    issues = defaultdict(int)
+    warnings = []
+    for st in stats:
+        if st['error'] is not None:
+            totals[RECORDING_REASON] += 1
+            warnings.append(f"{st['recording']}: {RECORDING_REASON}: {st['error']}")
+            continue
+        totals['key_candidates'] += st['key_candidates']
+        totals['kept'] += st['kept']
+        for r in REASONS:
+            totals['skipped'][r] += st['skipped'][r]
+        for k, v in st['log_issues'].items():
+            issues[k] += v
+        warnings.extend(f"{st['recording']}: {w}" for w in st['warnings'])
+    per_split = {}
+    conds_all = set()
+    for s in SPLITS:
+        d = {'samples': len(by_split[s]), 'scene': defaultdict(int), 'lighting': defaultdict(int),
+             'drone_model': defaultdict(int)}
+        for smp in by_split[s]:
+            for key in ('scene', 'lighting', 'drone_model'):
+                d[key][smp[key]] += 1
+        per_split[s] = {k: (dict(v) if isinstance(v, defaultdict) else v) for k, v in d.items()}
+    for st in stats:
+        if st['error'] is None:
+            conds_all.add((st['scene'], st['lighting'], st['drone_model']))
+    coverage = {}
+    ratios = dict(cfg.split_ratios)
+    for s in SPLITS:
+        if ratios.get(s, 0) <= 0:
+            continue
+        have = {(d['scene'], d['lighting'], d['drone_model']) for d in by_split[s]}
+        missing = sorted(conds_all - have)
+        coverage[s] = [list(m) for m in missing]
+        for m in missing:
+            warnings.append(f'split {s} has no sample of (scene, lighting, drone) = {m}')
+    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'refused': {}, 'warnings': {}}
+    for st in stats:
+        c = st.get('clock')
+        if st['error'] is not None or c is None:
+            continue
+        clock[c['source']] += 1
+        if c['source'] == 'assumed_zero':
+            clock['refused'][c['status']] = clock['refused'].get(c['status'], 0) + 1
+        elif c['source'] == 'estimated':
+            for w in c.get('warnings', []):
+                reason = w.split(':', 1)[0]          # warnings start with their reason
+                clock['warnings'][reason] = clock['warnings'].get(reason, 0) + 1
+    totals['clock_offset'] = clock
+    n_cand = totals['key_candidates']
+    return {'recordings': stats, 'totals': totals, 'per_split': per_split,
+            'missing_conditions': coverage, 'log_issues': dict(issues), 'warnings': warnings,
+            'elapsed_s': elapsed,
+            'candidates_per_s': n_cand / elapsed if elapsed > 0 else float('nan'),
+            'samples_per_s': totals['kept'] / elapsed if elapsed > 0 else float('nan')}
+
+
+_ABBR = {'missing_image': 'no_img', 'missing_history': 'no_hist', 'missing_radar': 'no_rad',
+         'no_valid_pose': 'no_pose', 'split_guard': 'guard', 'drone_outside_fov': 'out_fov',
+         'bad_image': 'bad_img', 'bad_radar': 'bad_rad'}
+
+
+def format_summary(summary: dict) -> str:
+    """The end-of-run table as text."""
+    cols = ['cam', 'radar', 'log', 'valid', 'cand', 'kept'] + [_ABBR[r] for r in REASONS]
+    name_w = max([len('recording')] + [len(s['recording']) for s in summary['recordings']])
+    lines = ['', 'Conversion summary (skip columns: ' +
+             ', '.join(f'{_ABBR[r]}={r}' for r in REASONS) + ')']
+    head = f"{'recording':<{name_w}} " + ' '.join(f'{c:>7}' for c in cols)
+    lines += [head, '-' * len(head)]
+    for st in summary['recordings']:
+        if st['error'] is not None:
+            lines.append(f"{st['recording']:<{name_w}} {RECORDING_REASON}: {st['error']}")
+            continue
+        vals = [st['camera_frames'], st['radar_sweeps'], st['log_rows'], st['valid_log_rows'],
+                st['key_candidates'], st['kept']] + [st['skipped'][r] for r in REASONS]
+        lines.append(f"{st['recording']:<{name_w}} " + ' '.join(f'{v:>7}' for v in vals))
+    t = summary['totals']
+    lines.append('-' * len(head))
+    lines.append(f"{'total':<{name_w}} " + ' '.join(f'{"":>7}' for _ in range(4)) + ' ' +
+                 ' '.join(f'{v:>7}' for v in [t['key_candidates'], t['kept']] +
+                          [t['skipped'][r] for r in REASONS]))
+    if t[RECORDING_REASON]:
+        lines.append(f'{RECORDING_REASON}: {t[RECORDING_REASON]} recording(s) skipped')
+    lines.append('')
+    lines.append(f"{'split':<6} {'samples':>8}  scene / lighting / drone")
+    for s, d in summary['per_split'].items():
+        desc = '; '.join(', '.join(f'{k}={v}' for k, v in sorted(d[key].items()))
+                         for key in ('scene', 'lighting', 'drone_model'))
+        lines.append(f"{s:<6} {d['samples']:>8}  {desc}")
+    for st in summary['recordings']:
+        if st.get('log_issues'):
+            lines.append(f"log issues {st['recording']}: " + ', '.join(
+                f'{k}={v}' for k, v in sorted(st['log_issues'].items())))
+    for st in summary['recordings']:
+        c = st.get('clock')
+        if c is None or c['source'] == 'meta':
+            continue
+        if c['source'] == 'estimated':
+            mt = c['metrics']
+            std = c.get('offset_std_s')
+            da = mt.get('doppler_agreement')
+            lines.append(f"clock {st['recording']}: estimated {c['offset_s']:+.4f} s "
+                         f"(+- {'?' if std is None else f'{std:.4f}'} s, confidence "
+                         f"{c['confidence']:.2f}, {mt.get('n_associated', 0)}/"
+                         f"{mt.get('n_sweeps', 0)} sweeps, Doppler agreement "
+                         f"{'n/a' if da is None else f'{da:.2f}'})")
+        else:
+            lines.append(f"clock {st['recording']}: assumed 0 s ({c['status']})")
+    co = summary['totals'].get('clock_offset')
+    if co:
+        lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "
+                     f"assumed_zero={co['assumed_zero']}" + (
+                         ' (' + ', '.join(f'{k}={v}' for k, v in sorted(co['refused'].items()))
+                         + ')' if co['refused'] else '')
+                     + ('; estimates with warnings: ' + ', '.join(
+                         f'{k}={v}' for k, v in sorted(co['warnings'].items()))
+                        if co.get('warnings') else ''))
+    if summary['log_issues']:
+        lines.append('log issues total: ' + ', '.join(f'{k}={v}' for k, v in
+                                                      sorted(summary['log_issues'].items())))
+    for w in summary['warnings']:
+        lines.append(f'WARNING: {w}')
+    lines.append(f"{t['kept']} samples from {t['key_candidates']} candidates in "
+                 f"{summary['elapsed_s']:.2f} s: {summary['samples_per_s']:.1f} samples/s "
+                 f"({summary['candidates_per_s']:.1f} candidates/s"
+                 + (f", {summary['samples_per_cpu_s']:.1f} samples per CPU-s"
+                    if 'samples_per_cpu_s' in summary else '') + ')')
+    return '\n'.join(lines)
+
+
+__all__ = ['summarize', 'format_summary']
