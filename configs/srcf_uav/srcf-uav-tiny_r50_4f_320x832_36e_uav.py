@@ -6,7 +6,6 @@ _base_ = [
     '../_base_/schedules/adamw_cosine_36e.py',
     '../_base_/default_runtime.py',
 ]
-custom_imports = dict(imports=['srcf_uav', 'srcf_uav.models'], allow_failed_imports=False)
 
 # ImageNet weights cannot be downloaded here: None = random init; set a local checkpoint
 # path (mmdet / torchvision ResNet-50 weights) to initialise the backbone from it.

@@ -22,7 +22,7 @@ def test_config_parses(path):
     cfg = Config.fromfile(path)
     m = cfg.model
     assert m.type == 'SRCFUAV' and m.data_preprocessor.type == 'Det3DDataPreprocessor'
-    assert 'srcf_uav.models' in cfg.custom_imports.imports
+    assert cfg.custom_imports.imports == ['srcf_uav']   # the package registers everything
     assert cfg.default_scope == 'mmdet3d'
     qi = m.pts_bbox_head.query_init
     name = osp.basename(path)

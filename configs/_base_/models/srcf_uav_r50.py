@@ -100,7 +100,7 @@ model = dict(
         bbox_coder=dict(type='NMSFreeBBoxCoder', pc_range=point_cloud_range,
                         num_classes=num_classes),
         train_cfg=dict(
-            assigner=dict(type='HungarianAssigner3D',
+            assigner=dict(type='UAVHungarianAssigner3D',
                           cls_cost=dict(type='mmdet.FocalLossCost', weight=2.0),
                           reg_cost_weight=0.25)),
         test_cfg=dict(max_num=300, score_threshold=0.05)))

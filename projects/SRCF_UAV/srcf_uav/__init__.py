@@ -1,7 +1,9 @@
 """SRCF-UAV: sparse radar-camera fusion for 3D UAV detection (mmdetection3d plugin).
 
-Importing the package registers its modules with mmdet3d's registries, as the
-``custom_imports`` of the configs expect.
+Importing the package registers all its modules (datasets, transforms, models, metric,
+visualiser) with mmdet3d's registries, so a config needs only
+``custom_imports = dict(imports=['srcf_uav'])``. ``srcf_uav.recording`` is the raw
+recording format, which the converters (``srcf_uav_converters``) build on.
 """
 from ._compat import allow_mmengine_checkpoints
 
@@ -9,6 +11,7 @@ allow_mmengine_checkpoints()
 
 from .datasets import *  # noqa: E402,F401,F403
 from .evaluation import *  # noqa: E402,F401,F403
+from .models import *  # noqa: E402,F401,F403
 from .visualization import *  # noqa: E402,F401,F403
 
 __version__ = '0.1.0'

@@ -3,7 +3,7 @@
 from . import box_coding, ray_utils  # noqa: F401  (helpers, no registered classes)
 from .adaptive_mixing import AdaptiveMixing
 from .dva_fusion import DVAFusion
-from .hungarian_assigner import HungarianAssigner3D
+from .hungarian_assigner import UAVHungarianAssigner3D
 from .nms_free_coder import NMSFreeBBoxCoder
 from .proposal_head import UAVProposalHead
 from .query_init import RadarImageQueryInit
@@ -17,7 +17,7 @@ from .srcf_uav_decoder import SRCFUAVDecoder, SRCFUAVDecoderLayer
 from .srcf_uav_head import SRCFUAVHead
 
 __all__ = [
-    'AdaptiveMixing', 'DVAFusion', 'HungarianAssigner3D', 'NMSFreeBBoxCoder',
+    'AdaptiveMixing', 'DVAFusion', 'UAVHungarianAssigner3D', 'NMSFreeBBoxCoder',
     'UAVProposalHead', 'RadarImageQueryInit', 'RadarFeatures', 'RadarMLPEncoder',
     'RadarCrossAttentionFusion', 'RARFusion', 'RadarSelfAttention',
     'ScaleAdaptiveSelfAttention', 'SpatialTemporalSampling', 'SRCFUAV', 'SRCFUAVDecoder',

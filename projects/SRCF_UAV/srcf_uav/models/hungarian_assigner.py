@@ -1,4 +1,4 @@
-"""``HungarianAssigner3D``: one-to-one matching of queries to GT boxes (SparseBEV / DETR3D).
+"""``UAVHungarianAssigner3D``: one-to-one matching of queries to GT boxes (SparseBEV / DETR3D).
 
 cost = w_cls * focal class cost (mmdet's ``FocalLossCost``) + w_reg * L1 box cost, both
 between the predictions of one sample and its GT; the box cost is computed on the 10-D
@@ -18,7 +18,7 @@ from mmdet3d.registry import TASK_UTILS
 
 
 @TASK_UTILS.register_module()
-class HungarianAssigner3D(BaseAssigner):
+class UAVHungarianAssigner3D(BaseAssigner):
     """Hungarian matching between queries and GT boxes.
 
     Args:
