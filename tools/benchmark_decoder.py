@@ -16,6 +16,7 @@ import math
 import statistics
 import time
 from collections import defaultdict
+from typing import Dict, List, Tuple
 
 import numpy as np
 import torch
@@ -133,10 +134,24 @@ def run_case(args, Q, L, device):
                 totals.append(time.perf_counter() - t)
                 for k, v in timer.acc.items():
                     parts[k].append(v)
+    total, med = median_parts(totals, parts)
+    return total, med, totals
+
+
+def median_parts(totals: List[float], parts: Dict[str, List[float]]
+                 ) -> Tuple[float, Dict[str, float]]:
+    """Median of the whole-decoder runs and of each part's runs; ``other`` is what the
+    parts' medians leave of the total (never below 0)."""
     total = statistics.median(totals)
     med = {k: statistics.median(v) for k, v in parts.items()}
     med['other'] = max(0.0, total - sum(med.values()))
-    return total, med, totals
+    return total, med
+
+
+def format_parts(med: Dict[str, float], total: float) -> List[str]:
+    """One line per part in PARTS order, then ``other``: ms and % of the total."""
+    return [f'    {k:13s} {med[k] * 1e3:8.1f} ms  {100 * med[k] / total:5.1f} %'
+            for k in list(PARTS) + ['other'] if k in med]
 
 
 def main():
@@ -175,9 +190,7 @@ def main():
         print(f'Q={Q} L={L}: {total * 1e3:.1f} ms  (runs ' +
               ' '.join(f'{t * 1e3:.0f}' for t in totals) + ' ms; mixing '
               f'{mac * Q * L / 1e9:.1f} GMAC)')
-        for k in list(PARTS) + ['other']:
-            if k in med:
-                print(f'    {k:13s} {med[k] * 1e3:8.1f} ms  {100 * med[k] / total:5.1f} %')
+        print('\n'.join(format_parts(med, total)))
 
 
 if __name__ == '__main__':

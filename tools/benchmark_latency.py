@@ -20,11 +20,13 @@ import os
 import os.path as osp
 import queue
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from collections import defaultdict
+from typing import Dict, List
 
 REPO = osp.dirname(osp.dirname(osp.abspath(__file__)))
 sys.path.insert(0, REPO)
@@ -141,14 +143,40 @@ def run_one(config: str, args, out_q):
         peak_kind = 'max RSS'
     imgs = batches[0]['inputs']['imgs']
     meta = batches[0]['data_samples'][0].metainfo
-    lat_ms = sorted(1e3 * x for x in lat)
     out_q.put(dict(
         config=config, name=osp.splitext(osp.basename(config))[0],
         frames=int(meta.get('num_frames', imgs.shape[1])), input=list(imgs.shape),
-        mean_ms=sum(lat_ms) / len(lat_ms), median_ms=lat_ms[len(lat_ms) // 2],
-        parts_ms={k: 1e3 * v / args.num_samples for k, v in times.items()},
+        **summarize_latency(lat, times),
         peak_mb=peak, peak_kind=peak_kind, rss_before_timing_mb=rss0 / 1024,
         params_m=sum(p.numel() for p in model.parameters()) / 1e6))
+
+
+def summarize_latency(lat_s: List[float], parts_total_s: Dict[str, float]) -> dict:
+    """Per-forward figures from the timed forwards ``lat_s`` (seconds each) and the
+    per-module times summed over them: mean and median (ms), per-module ms per forward."""
+    n = len(lat_s)
+    return dict(mean_ms=1e3 * sum(lat_s) / n, median_ms=1e3 * statistics.median(lat_s),
+                parts_ms={k: 1e3 * v / n for k, v in parts_total_s.items()})
+
+
+def format_table_iii(results: List[dict], header: str) -> str:
+    """Table III layout (one row per config), the first / second mean ratio, and each
+    config's per-module breakdown as a share of its mean forward."""
+    lines = [header,
+             f'{"Methods":48s} {"Image Frames":>12s} {"Latency (ms)":>13s} {"median":>8s} '
+             f'{"peak MB":>8s} {"params M":>9s}']
+    for r in results:
+        lines.append(f'{r["name"]:48s} {r["frames"]:12d} {r["mean_ms"]:13.1f} '
+                     f'{r["median_ms"]:8.1f} {r["peak_mb"]:8.0f} {r["params_m"]:9.1f}')
+    if len(results) >= 2:
+        a, b = results[0], results[1]
+        lines.append(f'ratio {a["name"]} / {b["name"]}: {a["mean_ms"] / b["mean_ms"]:.2f}')
+    lines.append(f'(peak memory: {results[0]["peak_kind"]})')
+    for r in results:
+        lines.append(f'\n{r["name"]}: per-module (ms per forward, % of the forward)')
+        for k, v in sorted(r['parts_ms'].items(), key=lambda kv: -kv[1]):
+            lines.append(f'  {k:32s} {v:9.2f}  {100 * v / r["mean_ms"]:5.1f} %')
+    return '\n'.join(lines)
 
 
 def main():
@@ -187,21 +215,9 @@ def main():
         proc.join()
         results.append(res)
 
-    print(f'\nPer-sample forward latency (batch 1, {args.device}, {args.threads} threads, '
-          f'{args.num_samples} samples after {args.warmup} warm-up)')
-    print(f'{"Methods":48s} {"Image Frames":>12s} {"Latency (ms)":>13s} {"median":>8s} '
-          f'{"peak MB":>8s} {"params M":>9s}')
-    for r in results:
-        print(f'{r["name"]:48s} {r["frames"]:12d} {r["mean_ms"]:13.1f} {r["median_ms"]:8.1f} '
-              f'{r["peak_mb"]:8.0f} {r["params_m"]:9.1f}')
-    if len(results) >= 2:
-        a, b = results[0], results[1]
-        print(f'ratio {a["name"]} / {b["name"]}: {a["mean_ms"] / b["mean_ms"]:.2f}')
-    print(f'(peak memory: {results[0]["peak_kind"]})')
-    for r in results:
-        print(f'\n{r["name"]}: per-module (ms per forward, % of the forward)')
-        for k, v in sorted(r['parts_ms'].items(), key=lambda kv: -kv[1]):
-            print(f'  {k:32s} {v:9.2f}  {100 * v / r["mean_ms"]:5.1f} %')
+    print(format_table_iii(results, f'\nPer-sample forward latency (batch 1, {args.device}, '
+                                    f'{args.threads} threads, {args.num_samples} samples after '
+                                    f'{args.warmup} warm-up)'))
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(results, f, indent=2)

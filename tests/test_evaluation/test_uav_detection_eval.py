@@ -54,12 +54,16 @@ def _devkit_boxes(samples, which):
         boxes = []
         arr = s.gt if which == 'gt' else s.pred
         for i, b in enumerate(arr):
-            pb = PlainBox.from_array(b)
+            # Written out here, independently of PlainBox: mmdet3d's (x, y, z, l, w, h, yaw,
+            # vx, vy) -> nuScenes' size (w, l, h) and the yaw quaternion about z,
+            # (cos yaw/2, 0, 0, sin yaw/2).
             score = -1.0 if which == 'gt' else float(s.scores[i])
-            boxes.append(DetectionBox(sample_token=token, translation=pb.translation,
-                                      size=pb.size, rotation=pb.rotation,
-                                      velocity=pb.velocity, detection_name=DEVKIT_CLASS,
-                                      detection_score=score, attribute_name=''))
+            boxes.append(DetectionBox(
+                sample_token=token, translation=(float(b[0]), float(b[1]), float(b[2])),
+                size=(float(b[4]), float(b[3]), float(b[5])),
+                rotation=(float(np.cos(b[6] / 2)), 0.0, 0.0, float(np.sin(b[6] / 2))),
+                velocity=(float(b[7]), float(b[8])), detection_name=DEVKIT_CLASS,
+                detection_score=score, attribute_name=''))
         eb.add_boxes(token, boxes)
     return eb
 
@@ -92,6 +96,15 @@ def test_parity_with_nuscenes_devkit(seed):
     assert res['ATE'] == pytest.approx(calc_tp(ref2, 0.1, 'trans_err'), abs=1e-6)
     assert res['AOE'] == pytest.approx(calc_tp(ref2, 0.1, 'orient_err'), abs=1e-6)
     assert 0 < res['mAP'] < 1
+
+
+def test_plain_box_by_hand():
+    # l = 0.5 (x_size), w = 0.4, h = 0.3; yaw 90 deg -> quaternion (cos 45, 0, 0, sin 45)
+    pb = PlainBox.from_array(np.array([1.0, 2.0, 3.0, 0.5, 0.4, 0.3, np.pi / 2, 0.7, -0.2]))
+    assert pb.translation == (1.0, 2.0, 3.0)
+    assert pb.size == (0.4, 0.5, 0.3)                   # nuScenes order: w, l, h
+    np.testing.assert_allclose(pb.rotation, [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-12)
+    assert pb.velocity == (0.7, -0.2)
 
 
 def _gt(x, y, z, yaw=0.0, v=(0.0, 0.0)):

@@ -78,6 +78,30 @@ def test_metric_matches_core_and_writes_json(tmp_path, monkeypatch):
     assert 'SRCF-UAV-test' in printed and 'mAP(%)' in printed and '[lighting]' in printed
 
 
+def test_nds_and_group_scores_by_hand(tmp_path):
+    """Sunny: one GT, one prediction 0.3 m off in x, 0.4 m higher, yaw +0.2 rad,
+    velocity 0.5 m/s off, same size: matched at every threshold, so mAP 1, ATE 0.3 (BEV),
+    ASE 0, AOE 0.2, AVE 0.5, AHE 0.4, NDS (5 * 1 + 0.7 + 1 + 0.8 + 0.5 + 0.6) / 10 = 0.86.
+    Night: one GT, one prediction 3 m off: matched only at 4 m, so mAP 1/4, and no TP
+    within the 2 m TP threshold, so every TP error is 1."""
+    data = [_sample('day', [[0, 10, 2, 0.4, 0.4, 0.2, 0.1, 1.0, 0.0]],
+                    [[0.3, 10, 2.4, 0.4, 0.4, 0.2, 0.3, 1.0, 0.5]], [0.9], lighting='sunny'),
+            _sample('night', [[5, 20, 3, 0.4, 0.4, 0.2, 0.0, 0.0, 0.0]],
+                    [[8, 20, 3, 0.4, 0.4, 0.2, 0.0, 0.0, 0.0]], [0.8], lighting='night')]
+    m = _metric(tmp_path)
+    m.process({}, data)
+    m.evaluate(len(data))
+    rows = m.last_report['breakdown']['lighting']
+    day, night = rows['sunny'], rows['night']
+    assert day['mAP'] == pytest.approx(1.0)
+    for k, v in dict(ATE=0.3, ASE=0.0, AOE=0.2, AVE=0.5, AHE=0.4).items():
+        assert day[k] == pytest.approx(v, abs=1e-5), k
+    assert day['NDS'] == pytest.approx(0.86, abs=1e-5)
+    assert night['mAP'] == pytest.approx(0.25)
+    assert all(night[k] == pytest.approx(1.0) for k in ('ATE', 'ASE', 'AOE', 'AVE', 'AHE'))
+    assert night['NDS'] == pytest.approx(5 * 0.25 / 10)
+
+
 def test_gravity_centre_from_bottom_centre():
     arr = boxes_to_array(_boxes([[1.0, 2.0, 3.0, 0.4, 0.5, 0.6, 0.1, 0.7, 0.8]]))
     np.testing.assert_allclose(arr[0], [1, 2, 3.3, 0.4, 0.5, 0.6, 0.1, 0.7, 0.8], atol=1e-6)

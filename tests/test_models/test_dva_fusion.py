@@ -265,11 +265,30 @@ def test_gradients_reach_all_parameters_and_geometry():
     # Padded points get no gradient.
     assert (feats.grad[1, 4:] == 0).all() and (vr.grad[1, 4:] == 0).all()
 
-    # The distance term alone carries gradient to the query centre.
-    m = DVAFusion(embed_dims=8, num_heads=2, num_points=3, use_velocity=False)
-    qxyz.grad = None
-    m(qf, qxyz, qvel, _radar(feats, xyz, vr, mask), origin).sum().backward()
-    assert qxyz.grad.abs().sum() > 0
+
+def test_distance_term_alone_carries_centre_gradient():
+    """Without the velocity term only alpha * ||l_q - l_r|| depends on the query centre.
+    Read out through a fixed random projection (a LayerNorm output sums to 0 whatever its
+    input, so its plain sum has no gradient): float64 gradcheck against finite
+    differences, and a gradient far above rounding that vanishes with alpha = 0."""
+    m = _random_module(8, 2, 3, use_velocity=False).double()
+    qf, qxyz, qvel, feats, xyz, vr, mask, origin = (
+        t.double() if t.is_floating_point() else t for t in _case(C=8, N=6, n_real=(6, 4)))
+    radar = _radar(feats, xyz, vr, mask)
+    readout = torch.randn(qf.shape, generator=torch.Generator().manual_seed(3),
+                          dtype=torch.float64)
+
+    def f(centres):
+        return (m(qf, centres, qvel, radar, origin) * readout).sum()
+
+    assert torch.autograd.gradcheck(f, (qxyz.clone().requires_grad_(True),))
+    centres = qxyz.clone().requires_grad_(True)
+    f(centres).backward()
+    assert centres.grad.abs().max() > 1e-2, centres.grad
+    m.alpha = 0.0
+    centres.grad = None
+    f(centres).backward()
+    assert centres.grad is None or centres.grad.abs().max() < 1e-12
 
 
 def test_config_validation():

@@ -1,4 +1,4 @@
-"""HungarianAssigner3D: hand-checked matchings."""
+"""UAVHungarianAssigner3D: hand-checked matchings."""
 import itertools
 
 import numpy as np
@@ -6,20 +6,20 @@ import torch
 from mmdet3d.registry import TASK_UTILS
 
 import srcf_uav.models  # noqa: F401  (registers the modules)
-from srcf_uav.models.hungarian_assigner import HungarianAssigner3D
+from srcf_uav.models.hungarian_assigner import UAVHungarianAssigner3D
 
 
 def _reg_only(**kw):
     # class cost weight 0: the matching is decided by the L1 box cost alone
-    return HungarianAssigner3D(cls_cost=dict(type='mmdet.FocalLossCost', weight=0.0),
-                               reg_cost_weight=1.0, **kw)
+    return UAVHungarianAssigner3D(cls_cost=dict(type='mmdet.FocalLossCost', weight=0.0),
+                                  reg_cost_weight=1.0, **kw)
 
 
 def test_builds_from_registry():
-    a = TASK_UTILS.build(dict(type='HungarianAssigner3D',
+    a = TASK_UTILS.build(dict(type='UAVHungarianAssigner3D',
                               cls_cost=dict(type='mmdet.FocalLossCost', weight=2.0),
                               reg_cost_weight=0.25))
-    assert isinstance(a, HungarianAssigner3D)
+    assert isinstance(a, UAVHungarianAssigner3D)
 
 
 def test_optimal_assignment_3x2():
@@ -28,8 +28,8 @@ def test_optimal_assignment_3x2():
     # q0 (0.4)     0.4      0.6
     # q1 (0.9)     0.9      0.1
     # q2 (0.1)     0.1      0.9
-    # greedy per GT would give gt0 -> q2 and gt1 -> q1 (total 0.2), which is also the
-    # optimum; make the greedy choice wrong by pulling q1 towards gt0.
+    # (greedy matching finds the optimum here too: test_beats_greedy is the case where it
+    # does not)
     pred = torch.zeros(3, 10)
     gt = torch.zeros(2, 10)
     pred[:, 0] = torch.tensor([0.45, 0.05, 0.5])
@@ -47,12 +47,29 @@ def test_optimal_assignment_3x2():
     assert res.labels.tolist() == [-1, 0, 0]
 
 
+def test_beats_greedy():
+    # 2-D boxes in columns 0, 1 of 10-D vectors; L1 costs (hand-computed):
+    #               gt0 (1, 0)  gt1 (0, 2)
+    # q0 (0, 0)         1           2
+    # q1 (3, 0)         2           5
+    # q2 (50, 50)      99          98
+    # Smallest-cost-first greedy (and greedy per GT in order) takes q0 -> gt0 (1), then
+    # q1 -> gt1 (5): total 6. The optimum is q0 -> gt1, q1 -> gt0: total 4.
+    pred = torch.zeros(3, 10)
+    pred[:, :2] = torch.tensor([[0., 0.], [3., 0.], [50., 50.]])
+    gt = torch.zeros(2, 10)
+    gt[:, :2] = torch.tensor([[1., 0.], [0., 2.]])
+    res = _reg_only().assign(pred, torch.zeros(3, 1), gt, torch.zeros(2, dtype=torch.long))
+    assert res.gt_inds.tolist() == [2, 1, 0]
+    assert res.max_overlaps.tolist() == [1.0, 1.0, 0.0]
+
+
 def test_class_cost_and_velocity_matter():
     # identical positions: the class cost picks the confident query for the GT
     pred = torch.zeros(2, 10)
     gt = torch.zeros(1, 10)
     cls = torch.tensor([[-5.0], [5.0]])
-    a = HungarianAssigner3D(reg_cost_weight=0.25)
+    a = UAVHungarianAssigner3D(reg_cost_weight=0.25)
     assert a.assign(pred, cls, gt, torch.zeros(1, dtype=torch.long)).gt_inds.tolist() == [0, 1]
     # identical classes and positions: the velocity (last components) decides
     pred[1, 8] = 3.0
@@ -65,8 +82,8 @@ def test_class_cost_and_velocity_matter():
 
 
 def test_zero_gt():
-    res = HungarianAssigner3D().assign(torch.rand(5, 10), torch.rand(5, 1),
-                                       torch.zeros(0, 10), torch.zeros(0, dtype=torch.long))
+    res = UAVHungarianAssigner3D().assign(torch.rand(5, 10), torch.rand(5, 1),
+                                          torch.zeros(0, 10), torch.zeros(0, dtype=torch.long))
     assert res.num_gts == 0
     assert res.gt_inds.tolist() == [0] * 5
     assert res.labels.tolist() == [-1] * 5
@@ -85,6 +102,6 @@ def test_more_gt_than_queries():
 
 def test_nan_predictions_do_not_crash():
     pred = torch.full((3, 10), float('nan'))
-    res = HungarianAssigner3D().assign(pred, torch.zeros(3, 1), torch.zeros(1, 10),
-                                       torch.zeros(1, dtype=torch.long))
+    res = UAVHungarianAssigner3D().assign(pred, torch.zeros(3, 1), torch.zeros(1, 10),
+                                          torch.zeros(1, dtype=torch.long))
     assert (res.gt_inds > 0).sum() == 1

@@ -64,3 +64,16 @@ def test_post_center_range_and_batch():
     assert len(outs) == 2
     for out in outs:
         assert len(out['scores']) == 3 and 0 not in out['query_index'].tolist()
+
+
+def test_decode_known_box():
+    # pc_range (-36, -1, -2, 36, 36, 16): normalised centre (0.5, 0.5, 0.5) is
+    # (0, 17.5, 7) m; h = 0.2 puts the bottom at 6.9; yaw from (sin, cos) = (1, 0) is pi/2.
+    q = torch.tensor([[0.5, 0.5, 0.5, math.log(0.3), math.log(0.4), math.log(0.2), 1.0, 0.0,
+                       1.5, -2.0]])
+    out = _coder(num_classes=1, max_num=5).decode(torch.tensor([[0.0]]), q)
+    expect = torch.tensor([[0.0, 17.5, 6.9, 0.4, 0.3, 0.2, math.pi / 2, 1.5, -2.0]])
+    assert torch.allclose(out['bboxes'].tensor, expect, atol=1e-5)
+    assert torch.allclose(out['bboxes'].gravity_center, torch.tensor([[0.0, 17.5, 7.0]]),
+                          atol=1e-5)
+    assert out['scores'].tolist() == [0.5]

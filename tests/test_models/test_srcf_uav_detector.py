@@ -111,12 +111,37 @@ def _train(model, inputs, samples, steps, lr, decay_at=None):
     return hist
 
 
-def test_smoke_training_reduces_loss():
-    """Fast: a few steps on 2 tiny samples reduce the loss."""
-    model = build_model(_no_dropout(small_model_cfg()))
-    inputs, samples = make_batch(seed=4, h=32, w=96)
-    hist = _train(model, inputs, samples, steps=8, lr=1e-3)
-    assert min(hist[-3:]) < 0.7 * hist[0], hist
+def _top_box_errors(model, inputs, samples):
+    """Centre distance (m) of each sample's top-scored box to its GT's."""
+    model.eval()
+    with torch.no_grad():
+        out = model.predict(inputs, samples)
+    model.train()
+    errs = []
+    for o, s in zip(out, samples):
+        p = o.pred_instances_3d
+        assert len(p.scores_3d) > 0
+        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
+        errs.append(float((p.bboxes_3d.gravity_center[0] - gt).norm()))
+    return errs
+
+
+def test_learns_to_place_boxes():
+    """Fast learning check (default run, ~20 s): from seed 0, 60 AdamW steps on 2 tiny
+    samples (32 x 96 images, one drone each, radar around it) bring the top-scored box of
+    each sample from 16 / 32 m to within 1 m of its GT centre (measured: 0.24 / 0.43 m).
+    With the box loss switched off the top boxes end 8-13 m away
+    (``tools/mutation_check.py --only 'box loss'``). The seed is part of the test: other
+    seeds need more steps (seed 2 is still > 10 m off after 60)."""
+    model = build_model(_no_dropout(small_model_cfg()), seed=0)
+    model.pts_bbox_head.bbox_coder.score_threshold = None    # the top box, whatever it scores
+    inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())
+    before = _top_box_errors(model, inputs, samples)
+    hist = _train(model, inputs, samples, steps=60, lr=1e-3, decay_at=0.6)
+    after = _top_box_errors(model, inputs, samples)
+    assert min(before) > 5.0, before                        # not placed by initialisation
+    assert max(after) < 1.0, (before, after)
+    assert min(hist[-5:]) < 0.3 * hist[0], hist
 
 
 @pytest.mark.slow

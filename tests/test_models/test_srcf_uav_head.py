@@ -101,3 +101,52 @@ def test_frame_dt_uses_num_cams(model_and_batch):
     assert torch.allclose(geo['time_diff'][0], torch.tensor([0.0, 0.1, 0.2, 0.3]), atol=1e-5)
     assert torch.allclose(geo['frame_dt'], torch.full((2,), 0.1), atol=1e-5)
     assert geo['radar_origin'].shape == (2, 3)
+
+
+def _focal(x: float, t: float, alpha: float, gamma: float) -> float:
+    """Sigmoid focal loss of one logit, written out (Lin et al.)."""
+    p = 1.0 / (1.0 + math.exp(-x))
+    bce = -(t * math.log(p) + (1 - t) * math.log(1 - p))
+    pt = p if t else 1 - p
+    return (alpha if t else 1 - alpha) * (1 - pt) ** gamma * bce
+
+
+def test_loss_values_by_hand(model_and_batch):
+    """2 samples x 2 queries, one GT each: the matched query is the one near its GT; the
+    focal loss sums over all (query, class) pairs and the weighted L1 over the matched
+    queries, both divided by the number of positives (2) and times their loss weights."""
+    head = model_and_batch[0].pts_bbox_head
+    assert head.num_classes == 1
+    g = torch.Generator().manual_seed(0)
+    gt_q = torch.rand(2, 1, 10, generator=g)                # query space, one GT per sample
+    gt_reg = [head._to_reg(q) for q in gt_q]
+    preds = torch.rand(2, 2, 10, generator=g) + 3.0         # both queries far ...
+    preds[0, 1] = gt_q[0, 0] + 0.01 * torch.arange(10)      # ... but s0 q1 and s1 q0
+    preds[1, 0] = gt_q[1, 0] - 0.02                         # sit next to their GT
+    logits = torch.tensor([[[0.3], [-1.2]], [[2.0], [0.7]]])
+    loss_cls, loss_bbox = head.loss_by_layer(logits, preds, [torch.zeros(1).long()] * 2,
+                                             gt_reg)
+    fl, l1 = head.loss_cls, head.loss_bbox
+    pos = {(0, 1), (1, 0)}
+    expect_cls = sum(_focal(float(logits[b, q, 0]), (b, q) in pos, fl.alpha, fl.gamma)
+                     for b in range(2) for q in range(2)) / 2 * fl.loss_weight
+    scale = head.reg_scale.tolist()
+    cw = head.code_weights.tolist()
+    expect_l1 = sum(cw[j] * abs(float(preds[b, q, j]) * scale[j] - float(gt_reg[b][0, j]))
+                    for b, q in pos for j in range(10)) / 2 * l1.loss_weight
+    assert float(loss_cls) == pytest.approx(expect_cls, rel=1e-5)
+    assert float(loss_bbox) == pytest.approx(expect_l1, rel=1e-5)
+    assert expect_l1 > 0.1 and expect_cls > 0.1          # non-trivial values
+
+
+def test_non_finite_loss_raises(model_and_batch):
+    model, inputs, samples = model_and_batch
+    model.train()
+    mlvl, radar, metas = _feats(model, inputs, samples)
+    head = model.pts_bbox_head
+    out = head(mlvl, radar, metas)
+    out['bbox_preds'][0] = out['bbox_preds'][0].clone()
+    out['bbox_preds'][0][0, 0, 0] = float('nan')            # one diverged value, layer 0
+    with pytest.raises(FloatingPointError, match=r'd0\.loss_bbox'):
+        head.loss_by_feat(out, metas, [s.gt_instances_3d for s in samples],
+                          [s.gt_instances for s in samples])

@@ -48,7 +48,7 @@ class SRCFUAVHead(BaseModule):
             positives reduced over GPUs (DETR-style).
         bbox_coder (dict): ``NMSFreeBBoxCoder`` config (``pc_range`` / ``num_classes`` /
             ``max_num`` / ``score_threshold`` filled from the head and ``test_cfg``).
-        train_cfg (dict): ``assigner`` config (``HungarianAssigner3D``).
+        train_cfg (dict): ``assigner`` config (``UAVHungarianAssigner3D``).
         test_cfg (dict): ``max_num``, ``score_threshold``.
     """
 
@@ -91,7 +91,7 @@ class SRCFUAVHead(BaseModule):
         self.register_buffer('reg_scale', extent, persistent=False)
 
         assigner = self.train_cfg.get(
-            'assigner', dict(type='HungarianAssigner3D',
+            'assigner', dict(type='UAVHungarianAssigner3D',
                              cls_cost=dict(type='mmdet.FocalLossCost', weight=2.0),
                              reg_cost_weight=0.25))
         self.assigner = TASK_UTILS.build(assigner)
@@ -178,8 +178,6 @@ class SRCFUAVHead(BaseModule):
         finite = torch.isfinite(bbox_t).all(dim=-1)
         loss_bbox = self.loss_bbox(pred[finite], bbox_t[finite], weights[finite],
                                    avg_factor=num_total_pos)
-        loss_cls = torch.nan_to_num(loss_cls)
-        loss_bbox = torch.nan_to_num(loss_bbox)
         return loss_cls, loss_bbox
 
     def loss(self, mlvl_feats: List[Tensor], radar, metas: List[dict],
@@ -219,7 +217,19 @@ class SRCFUAVHead(BaseModule):
             gts_2d = [self._valid_2d(g, device) for g in batch_gt_instances]
             for k, v in self.query_init.loss(proposal, gts_2d, metas).items():
                 losses[k if k.startswith('proposal') else f'proposal.{k}'] = v
+        self._check_finite(losses, metas)
         return losses
+
+    @staticmethod
+    def _check_finite(losses: Dict[str, Tensor], metas: List[dict]) -> None:
+        """Raise on a NaN / inf loss instead of training on: a diverging run (lr, bf16) or a
+        bad sample must stop where it happens, naming the loss and the batch's samples."""
+        bad = sorted(k for k, v in losses.items() if not bool(torch.isfinite(v).all()))
+        if bad:
+            samples = [m.get('sample_idx', m.get('token', i)) for i, m in enumerate(metas)]
+            values = {k: float(losses[k].detach().float().sum()) for k in bad}
+            raise FloatingPointError(f'non-finite loss {values} in the batch of samples '
+                                     f'{samples}')
 
     @staticmethod
     def _valid_2d(gt: InstanceData, device) -> InstanceData:
