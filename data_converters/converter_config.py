@@ -7,7 +7,6 @@ of ``split_ratios``. Shared by the converter (:mod:`~srcf_uav_converters.uav_con
 summary (:mod:`~srcf_uav_converters.conversion_summary`) and clock alignment
 (:mod:`~srcf_uav_converters.clock_align`, which reads the ``clock_align`` dict).
 """
-from pathlib import Path
 from typing import Optional
 
 from . import config_utils
@@ -17,7 +16,7 @@ REASONS = ('missing_image', 'missing_history', 'missing_radar', 'no_valid_pose',
            'split_guard', 'drone_outside_fov', 'bad_image', 'bad_radar')
 RECORDING_REASON = 'bad_recording'   # counted per recording, not per candidate
 SPLITS = ('train', 'val', 'test')
-DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / 'configs' / 'converters' / 'uav_default.py'
+DEFAULT_CONFIG = config_utils.config_path('converters', 'uav_default.py')
 
 
 # ============================================================================ config

@@ -43,5 +43,10 @@ def main(argv=None):
                       args.cfg_options, args.strict)
 
 
+def cli() -> None:
+    """Console-script entry point (``main`` returns its results to Python callers)."""
+    main()
+
+
 if __name__ == '__main__':
     main()

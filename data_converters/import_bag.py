@@ -51,5 +51,10 @@ def main(argv=None) -> dict:
     return summary
 
 
+def cli() -> None:
+    """Console-script entry point (``main`` returns its results to Python callers)."""
+    main()
+
+
 if __name__ == '__main__':
     main()

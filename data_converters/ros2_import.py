@@ -41,8 +41,7 @@ from .ros2_messages import (CAMERA_INFO, MSGTYPES, _FieldError, _Skip, _typestor
                             camera_calib_from_info, check_jpeg_bytes, header_stamp_ns, image_to_rgb,
                             pointcloud2_fields, radar_rows, vector_fields)
 
-DEFAULT_CONFIG = (Path(__file__).resolve().parents[1] / 'configs' / 'converters'
-                  / 'ros2_ti_kinect.py')
+DEFAULT_CONFIG = config_utils.config_path('converters', 'ros2_ti_kinect.py')
 IMPORTER = 'srcf-uav ros2_bag'
 
 

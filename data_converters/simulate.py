@@ -247,5 +247,10 @@ def main(argv=None):
     return results
 
 
+def cli() -> None:
+    """Console-script entry point (``main`` returns its results to Python callers)."""
+    main()
+
+
 if __name__ == '__main__':
     main()
