@@ -13,7 +13,7 @@ less than one row period, which the recording's clock offset (meta.json) absorbs
 import csv
 import io
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Dict, List, Optional, Tuple
@@ -40,6 +40,19 @@ class _Table:
     sep: str
     decimal_comma: bool
     cols: Dict[str, List[Tuple[int, Optional[str], str]]]
+    strict: bool = True
+    #: body row index -> the error of its first unparseable cell (rows dropped, non-strict)
+    bad: Dict[int, str] = field(default_factory=dict)
+    #: rows already left out while splitting (too few fields), with their errors
+    short: List[str] = field(default_factory=list)
+
+    def reject(self, i: int, column: str, message: str):
+        """A cell of body row ``i`` that cannot be parsed: raise under ``strict``, else
+        mark the row to be dropped (counted as ``bad_row`` by :func:`drop_bad_rows`)."""
+        err = RecordingError(self.path, column, f'row {self.lines[i]}: {message}')
+        if self.strict:
+            raise err
+        self.bad.setdefault(i, str(err))
 
     def col(self, name: str, unit: Optional[str] = None):
         """``(index, unit, raw header)`` of column ``name`` (the one with ``unit`` when
@@ -70,8 +83,8 @@ class _Table:
             try:
                 out[i] = float(v) if v else np.nan
             except ValueError:
-                raise RecordingError(self.path, raw.strip(),
-                                     f'row {self.lines[i]}: not a number: {r[j]!r}') from None
+                self.reject(i, raw.strip(), f'not a number: {r[j]!r}')
+                out[i] = np.nan
         return out * fac
 
 
@@ -97,7 +110,9 @@ def _header_names(path: Path, text: str):
     return sep, h, header
 
 
-def _read_table(path) -> _Table:
+def _read_table(path, strict: bool = True) -> _Table:
+    """The CSV at ``path`` as a table; a row with too few fields raises under ``strict``,
+    else it is left out and remembered in ``short``."""
     path = Path(path)
     if not path.is_file():
         raise RecordingError(path, '<file>', 'flight log missing')
@@ -116,11 +131,39 @@ def _read_table(path) -> _Table:
     if not rows:
         raise RecordingError(path, '<rows>', 'no data rows')
     width = len(header)
+    short = []
     for r, ln in zip(rows, line_no):
         if len(r) < width:
-            raise RecordingError(path, '<rows>', f'row {ln} has {len(r)} fields, header '
+            err = RecordingError(path, '<rows>', f'row {ln} has {len(r)} fields, header '
                                                  f'has {width}')
-    return _Table(path, header, rows, line_no, sep, sep != ',', cols)
+            if strict:
+                raise err
+            short.append(str(err))
+    keep = [len(r) >= width for r in rows]
+    rows = [r for r, k in zip(rows, keep) if k]
+    line_no = [n for n, k in zip(line_no, keep) if k]
+    if not rows:
+        raise RecordingError(path, '<rows>', f'no parseable data rows ({short[0]})')
+    return _Table(path, header, rows, line_no, sep, sep != ',', cols, strict, short=short)
+
+
+def drop_bad_rows(tab: _Table, log: FlightLog, also: Optional[np.ndarray] = None
+                  ) -> FlightLog:
+    """Drop the rows of ``log`` (one per body row of ``tab``) with an unparseable cell
+    (non-strict reading), counted as ``bad_row`` with the short rows left out while
+    splitting and named in a warning; ``also`` (R,) bool: further rows to drop, counted by
+    the caller."""
+    ok = np.ones(len(log), bool) if also is None else ~also
+    ok[list(tab.bad)] = False
+    if not ok.all():
+        log = log.select(ok)
+    n = len(tab.bad) + len(tab.short)
+    if not n:
+        return log
+    first = (tab.short + [tab.bad[i] for i in sorted(tab.bad)])[0]
+    log.issues['bad_row'] = log.issues.get('bad_row', 0) + n
+    log.warnings.append(f'bad_row: {n} unparseable rows dropped, the first: {first}')
+    return log
 
 
 def _start_plus_elapsed(secs: np.ndarray, elapsed: np.ndarray, path, column: str,
@@ -161,9 +204,8 @@ def _whole_seconds(tab: _Table, entry) -> np.ndarray:
             out[i] = datetime.strptime(s, '%Y-%m-%d %H:%M:%S').replace(
                 tzinfo=timezone.utc).timestamp()
         except ValueError:
-            raise RecordingError(tab.path, entry[2].strip(),
-                                 f'row {tab.lines[i]}: cannot parse {s!r} (want '
-                                 f'YYYY-MM-DD HH:MM:SS)') from None
+            tab.reject(i, entry[2].strip(), f'cannot parse {s!r} (want YYYY-MM-DD HH:MM:SS)')
+            out[i] = np.nan
     return out
 
 
@@ -171,10 +213,10 @@ def _columns_used(**entries) -> Dict[str, str]:
     return {k: e[2].strip() for k, e in entries.items() if e is not None}
 
 
-def read_airdata_csv(path) -> FlightLog:
+def read_airdata_csv(path, strict: bool = False) -> FlightLog:
     """Parse an Airdata CSV export (imperial or metric). Rows with a duplicate time are
     dropped and unordered rows sorted, both counted in ``FlightLog.issues``."""
-    tab = _read_table(path)
+    tab = _read_table(path, strict)
     tab.require(AIRDATA_REQUIRED, 'Airdata')
     c = {n: tab.col(n) for n in AIRDATA_REQUIRED}
     ms_entry = c['time']
@@ -194,7 +236,7 @@ def read_airdata_csv(path) -> FlightLog:
         columns=_columns_used(t=ms_entry, lat=c['latitude'], lon=c['longitude'],
                               alt=c['altitude_above_seaLevel'], vel_n=c['xSpeed'],
                               heading=c['compass_heading'], gps_level=c['gpslevel']))
-    return clean_log(log)
+    return clean_log(drop_bad_rows(tab, log))
 
 
 # ----------------------------------------------------------------------------- OSD layouts
@@ -209,9 +251,10 @@ def _rfc3339(tab: _Table, entry) -> Tuple[np.ndarray, bool]:
             # RFC 3339 allows lower-case t / z, fromisoformat does not
             d = datetime.fromisoformat(s.upper())
         except ValueError as e:
-            raise RecordingError(tab.path, entry[2].strip(),
-                                 f'row {tab.lines[i]}: cannot parse {s!r} (want RFC 3339, '
-                                 f'e.g. 2024-06-01T07:00:00.100Z): {e}') from None
+            tab.reject(i, entry[2].strip(), f'cannot parse {s!r} (want RFC 3339, e.g. '
+                                            f'2024-06-01T07:00:00.100Z): {e}')
+            out[i] = np.nan
+            continue
         if d.tzinfo is None:
             d = d.replace(tzinfo=timezone.utc)
         # whole seconds as an integer, then the fraction: no float rounding of the second
@@ -266,11 +309,11 @@ def _osd_log(tab: _Table, t: np.ndarray, layout: str, time_entry, lat=None, lon=
     return log
 
 
-def read_dji_log_parser_csv(path) -> FlightLog:
+def read_dji_log_parser_csv(path, strict: bool = False) -> FlightLog:
     """Parse a dji-log-parser CSV. Time from ``CUSTOM.dateTime``; when no stamp has a
     fraction of a second (1 s resolution), sub-second time comes from ``OSD.flyTime`` as
     for Airdata's ms column (the module docstring)."""
-    tab = _read_table(path)
+    tab = _read_table(path, strict)
     tab.require(('CUSTOM.dateTime',) + _OSD_REQUIRED, 'dji-log-parser')
     dt = tab.col('CUSTOM.dateTime')
     t, has_frac = _rfc3339(tab, dt)
@@ -289,9 +332,8 @@ def read_dji_log_parser_csv(path) -> FlightLog:
                                  'but there is no OSD.flyTime column for sub-second time')
     log = _osd_log(tab, t, 'dji-log-parser', time_entry)
     if stalled.any():
-        log = log.select(~stalled)
         log.issues['stalled_fly_time'] = int(stalled.sum())
-    return clean_log(log)
+    return clean_log(drop_bad_rows(tab, log, also=stalled))
 
 
 def _stalled_fly_time(secs: np.ndarray, fly: np.ndarray) -> np.ndarray:
@@ -316,12 +358,12 @@ def _rtk_valid(lat, lon, alt) -> np.ndarray:
             & (np.abs(lon) <= 180) & ~((lat == 0) & (lon == 0)))
 
 
-def read_flightreader_csv(path) -> FlightLog:
+def read_flightreader_csv(path, strict: bool = False) -> FlightLog:
     """Parse a FlightReader / PhantomHelp CSV (``sep=`` line optional, ``,``/``;``/tab
     separated, decimal commas when not ``,``). Time from ``CUSTOM.updateTime [epoch]`` (ms).
     Position from the RTK columns where they are present and valid, else OSD (counted in
     ``FlightLog.sources``)."""
-    tab = _read_table(path)
+    tab = _read_table(path, strict)
     tab.require(_OSD_REQUIRED, 'FlightReader')
     epoch = tab.col('CUSTOM.updateTime', EPOCH_UNIT)
     if epoch is None:
@@ -352,7 +394,7 @@ def read_flightreader_csv(path) -> FlightLog:
     if mismatch is not None:
         log.issues['rtk_osd_altitude_mismatch'], text = mismatch
         log.warnings.append(text)
-    return clean_log(log)
+    return clean_log(drop_bad_rows(tab, log))
 
 
 def _rtk_osd_altitude_check(rtk_alt: np.ndarray, osd_alt: np.ndarray, rtk_ok: np.ndarray,
@@ -441,6 +483,7 @@ def detect_layout(path) -> str:
                                            f'{first[:120]!r}')
 
 
-def read_flight_log(path) -> FlightLog:
-    """Read a DJI CSV export, detecting its layout from the header."""
-    return READERS[detect_layout(path)](path)
+def read_flight_log(path, strict: bool = False) -> FlightLog:
+    """Read a DJI CSV export, detecting its layout from the header. A row with an
+    unparseable cell is dropped and counted (``bad_row``), or raises with ``strict``."""
+    return READERS[detect_layout(path)](path, strict)

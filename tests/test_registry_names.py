@@ -28,7 +28,8 @@ MMDET3D_PROJECTS = {
                   'TransformerDecoderLayer', 'BEVFusionRandomFlip3D'],
 }
 KINDS = ('MODELS', 'TASK_UTILS', 'DATASETS', 'TRANSFORMS', 'METRICS', 'VISUALIZERS',
-         'HOOKS', 'OPTIM_WRAPPERS')
+         'HOOKS', 'OPTIM_WRAPPERS', 'MODEL_WRAPPERS', 'LOOPS',
+         'RUNNERS')
 
 
 def _ours():

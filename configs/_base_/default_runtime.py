@@ -14,6 +14,16 @@ env_cfg = dict(
     mp_cfg=dict(mp_start_method='fork', opencv_num_threads=0),
     dist_cfg=dict(backend='nccl'))
 
+# With --launcher pytorch: DDP that also wraps a CPU module (srcf_uav/engine), and unused
+# parameters allowed (skipped proposal loss, empty radar, the w/o-fusion ablation).
+model_wrapper_cfg = dict(type='mmdet3d.UAVDistributedDataParallel',   # scoped: the runner looks
+                         find_unused_parameters=True)      # it up in mmengine's root
+
+# A runner whose checkpoint errors name the file; one seed for every run (mmengine draws a
+# new one per run otherwise: two trainings of one command differed, 3.35 vs 3.92 % mAP).
+runner_type = 'mmdet3d.UAVRunner'
+randomness = dict(seed=0)
+
 log_processor = dict(type='LogProcessor', window_size=50, by_epoch=True)
 log_level = 'INFO'
 

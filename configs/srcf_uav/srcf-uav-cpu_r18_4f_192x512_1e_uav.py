@@ -97,6 +97,6 @@ param_scheduler = [
 ]
 # mmengine validates at the last epoch whatever val_interval is; val_begin past the end
 # leaves validation to `mim test` (the main job tests right after training)
-train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_begin=max_epochs + 1,
+train_cfg = dict(type='UAVEpochBasedTrainLoop', max_epochs=max_epochs, val_begin=max_epochs + 1,
                  val_interval=1)
 default_hooks = dict(logger=dict(interval=10))

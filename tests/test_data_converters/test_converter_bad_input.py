@@ -267,6 +267,26 @@ def test_missing_flight_log(tmp_path):
     _bad_recording(tmp_path, 'flight log missing', 'flight_log.csv')
 
 
+def test_one_bad_log_row_keeps_the_recording(tmp_path):
+    """An unparseable datetime(utc) cell in one Airdata row: that row is dropped and
+    counted as a log issue; the recording and its samples are kept. --strict raises."""
+    truth = _make(tmp_path)
+    log_csv = truth.root / 'flight_log.csv'
+    lines = log_csv.read_text().splitlines()
+    j = lines[0].split(',').index('datetime(utc)')
+    row = lines[10].split(',')
+    row[j] = 'not a time'
+    lines[10] = ','.join(row)
+    log_csv.write_text('\n'.join(lines) + '\n')
+    summary = _run(tmp_path)
+    st = _rec(summary)
+    assert st['error'] is None and summary['totals']['bad_recording'] == 0
+    assert st['log_issues']['bad_row'] == 1 and st['kept'] == N_KEPT
+    assert summary['log_issues']['bad_row'] == 1
+    with pytest.raises(RecordingError, match=r'datetime\(utc\): row 11: cannot parse'):
+        _run(tmp_path, strict=True)
+
+
 def test_bad_recording_does_not_stop_others(tmp_path):
     rf.make_recording(tmp_path / 'src', rf.FactorySpec(name='good'))
     bad = rf.make_recording(tmp_path / 'src', rf.FactorySpec(name='bad'))

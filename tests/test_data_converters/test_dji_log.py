@@ -82,7 +82,38 @@ def test_bad_number_names_row_and_column(tmp_path):
     lines[3] = ','.join(row)
     p.write_text('\n'.join(lines) + '\n')
     with pytest.raises(RecordingError, match=r'field latitude: row 4'):
-        read_flight_log(p)
+        read_flight_log(p, strict=True)
+    # not strict: that row is dropped and counted, the other four are kept
+    log = read_flight_log(p)
+    assert len(log) == 4 and log.issues['bad_row'] == 1
+    assert any('bad_row' in w and 'row 4' in w for w in log.warnings)
+
+
+def test_bad_datetime_row_is_dropped_not_the_recording(tmp_path):
+    """One unparseable datetime(utc) cell: strict raises naming the row; otherwise that row
+    alone is dropped (the others keep their times) and counted as a log issue."""
+    p = tmp_path / 'log.csv'
+    write_airdata_csv(p, _log(6))
+    good = read_flight_log(p, strict=True)
+    lines = p.read_text().splitlines()
+    j = lines[0].split(',').index('datetime(utc)')
+    row = lines[3].split(',')
+    row[j] = '2024-06-01 07:00:xx'
+    lines[3] = ','.join(row)
+    p.write_text('\n'.join(lines) + '\n')
+    with pytest.raises(RecordingError, match=r'field datetime\(utc\): row 4: cannot parse'):
+        read_flight_log(p, strict=True)
+    log = read_flight_log(p)
+    assert len(log) == 5 and log.issues['bad_row'] == 1
+    np.testing.assert_allclose(log.t, np.delete(good.t, 2))
+    # a row with too few fields is left out the same way
+    lines = p.read_text().splitlines()
+    lines[5] = ','.join(lines[5].split(',')[:3])
+    p.write_text('\n'.join(lines) + '\n')
+    with pytest.raises(RecordingError, match=r'row 6 has 3 fields'):
+        read_flight_log(p, strict=True)
+    log = read_flight_log(p)
+    assert len(log) == 4 and log.issues['bad_row'] == 2
 
 
 def test_metric_columns_swap_units():
@@ -308,7 +339,8 @@ def test_unknown_layout_and_broken_osd_files_name_file_and_column(sim, tmp_path)
     lines[5] = 'yesterday' + lines[5][lines[5].index(','):]
     p.write_text('\n'.join(lines) + '\n')
     with pytest.raises(RecordingError, match=r'field CUSTOM.dateTime: row 6: cannot parse'):
-        read_flight_log(p)
+        read_flight_log(p, strict=True)
+    assert read_flight_log(p).issues['bad_row'] == 1
     # a required OSD column missing
     write_dji_log_parser_csv(p, log)
     p.write_text(p.read_text().replace('OSD.gpsLevel', 'OSD.gpsLvl'))
@@ -322,7 +354,8 @@ def test_unknown_layout_and_broken_osd_files_name_file_and_column(sim, tmp_path)
     lines[4] = ';'.join(cells)
     p.write_text('\n'.join(lines) + '\n')
     with pytest.raises(RecordingError, match=r'field OSD.latitude: row 5: not a number'):
-        read_flight_log(p)
+        read_flight_log(p, strict=True)
+    assert read_flight_log(p).issues['bad_row'] == 1
 
 
 # ----------------------------------------------------------------------------- fixtures

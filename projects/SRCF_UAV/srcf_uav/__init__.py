@@ -6,10 +6,13 @@ visualiser) with mmdet3d's registries, so a config needs only
 recording format, which the converters (``srcf_uav_converters``) build on.
 """
 from ._compat import allow_mmengine_checkpoints
+from .engine import enable_cpu_distributed
 
 allow_mmengine_checkpoints()
+enable_cpu_distributed()
 
 from .datasets import *  # noqa: E402,F401,F403
+from .engine import *  # noqa: E402,F401,F403
 from .evaluation import *  # noqa: E402,F401,F403
 from .models import *  # noqa: E402,F401,F403
 from .visualization import *  # noqa: E402,F401,F403
