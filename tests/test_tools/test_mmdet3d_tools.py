@@ -41,3 +41,14 @@ def test_analyze_logs_on_a_training_scalars_json(tmp_path):
     assert png.is_file() and png.stat().st_size > 1000
     out = _mim_run('analyze_logs', 'cal_train_time', str(log))
     assert 'average iter time: 0.7000 s/iter' in out
+
+
+def test_browse_dataset_on_our_dataset(tmp_path):
+    sys.path.insert(0, osp.join(REPO, 'tests', 'test_datasets'))
+    from _info_factory import make_fake_data_root
+    make_fake_data_root(tmp_path / 'data', num_samples=2, split='train')
+    out = tmp_path / 'browse'
+    _mim_run('browse_dataset', CPU_CONFIG, '--not-show', '--output-dir', str(out), '--task',
+             'mono_det', '--cfg-options', f'train_dataloader.dataset.data_root={tmp_path}/data/')
+    assert sorted(p.name for p in out.iterdir()) == ['0.jpg', '1.jpg']
+
