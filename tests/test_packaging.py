@@ -69,3 +69,33 @@ def test_installed_wheel_imports_and_converts(wheel, tmp_path):
              'split_ratios.val=0.0', 'split_ratios.test=0.0')
     assert (work / 'data' / 'uav_infos_train.pkl').is_file(), out
     assert ' samples from ' in out
+
+
+@pytest.mark.slow
+def test_mim_train_outside_the_checkout(wheel, tmp_path):
+    """A user's own config beside their data, inheriting the wheel's CPU config, with only
+    ``custom_imports=dict(imports=['srcf_uav'])``: ``mim train mmdet3d`` trains it."""
+    site = tmp_path / 'site'
+    subprocess.run([sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--target',
+                    str(site), str(wheel)], check=True)
+    sys.path.insert(0, str(REPO / 'tests' / 'test_datasets'))
+    from _info_factory import make_fake_data_root
+    make_fake_data_root(tmp_path / 'data', num_samples=2, split='train')
+    base = site / 'srcf_uav' / '.mim' / 'configs' / 'srcf_uav' / \
+        'srcf-uav-cpu_r18_4f_192x512_1e_uav.py'
+    user = tmp_path / 'my_uav.py'
+    user.write_text(f"_base_ = ['{base}']\ncustom_imports = dict(imports=['srcf_uav'])\n"
+                    f"train_dataloader = dict(batch_size=1, num_workers=0, "
+                    f"persistent_workers=False, dataset=dict(data_root='{tmp_path}/data/'))\n"
+                    f"val_dataloader = dict(dataset=dict(data_root='{tmp_path}/data/', "
+                    f"ann_file='uav_infos_train.pkl'))\n")
+    mim = Path(sys.executable).parent / 'mim'
+    env = dict(os.environ, PYTHONPATH=str(site), OMP_NUM_THREADS='1', MPLBACKEND='Agg')
+    proc = subprocess.run([str(mim), 'train', 'mmdet3d', str(user), '--launcher', 'none',
+                           '--work-dir', str(tmp_path / 'work')], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-3000:]
+    assert (tmp_path / 'work' / 'epoch_1.pth').is_file(), out[-3000:]
+    log = next((tmp_path / 'work').glob('*/*.log')).read_text()
+    assert 'Epoch(train) [1][2/2]' in log
