@@ -81,6 +81,10 @@ MUTATIONS = [
     Mutation('latency median = upper middle', 'tools/benchmark_latency.py',
              'median_ms=1e3 * statistics.median(lat_s)', 'median_ms=1e3 * sorted(lat_s)[n // 2]',
              ('tests/test_tools/test_benchmark_tools.py::test_latency_summary_mean_median_parts',)),
+    Mutation('resume restarts the epoch (slow)', f'{PKG}/engine/resumable_loop.py',
+             'if idx >= done:', 'if True:',
+             ('tests/test_engine/test_resumable_loop.py::'
+              'test_sigkill_mid_epoch_then_resume_matches_uninterrupted',)),
     Mutation('latency ratio inverted', 'tools/benchmark_latency.py',
              'a["mean_ms"] / b["mean_ms"]', 'b["mean_ms"] / a["mean_ms"]',
              ('tests/test_tools/test_benchmark_tools.py::test_table_iii_ratio_and_shares',)),
@@ -95,7 +99,7 @@ def run(m: Mutation, python: str) -> tuple:
     t0 = time.time()
     try:
         path.write_text(original.replace(m.old, m.new))
-        proc = subprocess.run([python, '-m', 'pytest', '-q', '-x',
+        proc = subprocess.run([python, '-m', 'pytest', '-q', '-x', '-m', 'slow or not slow',
                                *m.tests], cwd=REPO, capture_output=True, text=True)
     finally:
         path.write_text(original)
@@ -116,7 +120,8 @@ def main(argv=None) -> int:
         return 0
     # the clean tree must pass first, or "caught" means nothing
     tests = sorted({t for m in todo for t in m.tests})
-    base = subprocess.run([sys.executable, '-m', 'pytest', '-q', *tests], cwd=REPO,
+    base = subprocess.run([sys.executable, '-m', 'pytest', '-q', '-m', 'slow or not slow',
+                           *tests], cwd=REPO,
                           capture_output=True, text=True)
     if base.returncode != 0:
         print(base.stdout[-3000:])
