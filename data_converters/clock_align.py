@@ -423,12 +423,17 @@ def align_recording(rec, log, frame, conv_cfg, north: np.ndarray, east: np.ndarr
     :class:`FlightLog`, ``frame`` its :class:`PlatformFrame`; ``conv_cfg`` the converter
     config (``clock_align``, ``min_gps_level``, ``max_log_gap_s``, ``pose_time_eps_s``);
     ``north``/``east`` (2,) the grid axes of true north / east; ``ref_ns`` the recording's
-    reference second (ns). Unreadable sweeps are skipped and counted
-    (``metrics['unreadable_sweeps']``, first error in ``metrics['unreadable_example']``)."""
+    reference second (ns). Sweep times are the stamps less ``sensor_latency_s.radar``
+    (capture times), so the offset is that of the capture clock. Unreadable sweeps are
+    skipped and counted (``metrics['unreadable_sweeps']``, first error in
+    ``metrics['unreadable_example']``)."""
     from srcf_uav.recording import RecordingError, read_radar_file, transform_points
     ca = dict(conv_cfg['clock_align'])
     stamps = rec.radar_stamps() if radar_stamps is None else radar_stamps
     r2p = np.asarray(rec.calib.radar2platform, np.float64)
+    # capture time = stamp - the radar driver's latency (converter config sensor_latency_s)
+    lat_ns = int(round(float(dict(conv_cfg.get('sensor_latency_s') or {}).get('radar', 0.0))
+                       * NS))
     sweeps: List[np.ndarray] = []
     t: List[float] = []
     bad, example = 0, None
@@ -443,7 +448,7 @@ def align_recording(rec, log, frame, conv_cfg, north: np.ndarray, east: np.ndarr
         q[:, :3] = transform_points(r2p, p[:, :3])
         q[:, 3] = p[:, 3]
         sweeps.append(q)
-        t.append((int(s) - ref_ns) / NS)
+        t.append((int(s) - lat_ns - ref_ns) / NS)
     track = log_to_track(log, frame, 0.0, ref_ns / NS, conv_cfg['min_gps_level'], north, east)
     res = estimate_clock_offset(np.asarray(t), sweeps, r2p[:3, 3], track, ca,
                                 conv_cfg['max_log_gap_s'], conv_cfg['pose_time_eps_s'])

@@ -11,7 +11,7 @@ from .converter_config import REASONS, RECORDING_REASON, SPLITS
 def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg) -> dict:
     """Totals per split, per condition and per reason; the coverage check of the splits."""
     totals = {'key_candidates': 0, 'kept': 0, 'skipped': {r: 0 for r in REASONS},
-              RECORDING_REASON: 0}
+              RECORDING_REASON: 0, 'radar_missing_sweeps': 0}
     issues = defaultdict(int)
     warnings = []
     for st in stats:
@@ -21,6 +21,7 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
             continue
         totals['key_candidates'] += st['key_candidates']
         totals['kept'] += st['kept']
+        totals['radar_missing_sweeps'] += int(st.get('radar_missing_sweeps', 0))
         for r in REASONS:
             totals['skipped'][r] += st['skipped'][r]
         for k, v in st['log_issues'].items():
@@ -29,7 +30,9 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
     per_split = {}
     conds_all = set()
     for s in SPLITS:
-        d = {'samples': len(by_split[s]), 'scene': defaultdict(int), 'lighting': defaultdict(int),
+        d = {'samples': len(by_split[s]),
+             'recordings': len({smp['recording'] for smp in by_split[s]}),
+             'scene': defaultdict(int), 'lighting': defaultdict(int),
              'drone_model': defaultdict(int)}
         for smp in by_split[s]:
             for key in ('scene', 'lighting', 'drone_model'):
@@ -48,13 +51,26 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
         coverage[s] = [list(m) for m in missing]
         for m in missing:
             warnings.append(f'split {s} has no sample of (scene, lighting, drone) = {m}')
-    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'refused': {}, 'warnings': {}}
+    every = not any(coverage.values())
+    if not every:
+        warnings.append('not every condition (scene, lighting, drone) reaches every split: '
+                        + ', '.join(f'{s} lacks {len(m)} of {len(conds_all)}'
+                                    for s, m in coverage.items() if m))
+    split_info = {'mode': cfg.get('split_mode', 'block'), 'conditions': len(conds_all),
+                  'all_conditions_in_every_split': every,
+                  'recording_splits': {st['recording']: [st.get('split'), st.get('split_source')]
+                                       for st in stats if st.get('split') is not None}}
+    if split_info['mode'] == 'block':
+        split_info['guard_s'] = float(cfg.get('split_guard_s', 0.0))
+    # refused estimates: assumed 0 s, or (on_failure='skip_recording') the recording skipped
+    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'skipped': 0, 'refused': {},
+             'warnings': {}}
     for st in stats:
         c = st.get('clock')
-        if st['error'] is not None or c is None:
+        if c is None or (st['error'] is not None and c['source'] != 'refused'):
             continue
-        clock[c['source']] += 1
-        if c['source'] == 'assumed_zero':
+        clock['skipped' if c['source'] == 'refused' else c['source']] += 1
+        if c['source'] in ('assumed_zero', 'refused'):
             clock['refused'][c['status']] = clock['refused'].get(c['status'], 0) + 1
         elif c['source'] == 'estimated':
             for w in c.get('warnings', []):
@@ -63,7 +79,8 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
     totals['clock_offset'] = clock
     n_cand = totals['key_candidates']
     return {'recordings': stats, 'totals': totals, 'per_split': per_split,
-            'missing_conditions': coverage, 'log_issues': dict(issues), 'warnings': warnings,
+            'missing_conditions': coverage, 'splits': split_info,
+            'log_issues': dict(issues), 'warnings': warnings,
             'elapsed_s': elapsed,
             'candidates_per_s': n_cand / elapsed if elapsed > 0 else float('nan'),
             'samples_per_s': totals['kept'] / elapsed if elapsed > 0 else float('nan')}
@@ -97,11 +114,23 @@ def format_summary(summary: dict) -> str:
     if t[RECORDING_REASON]:
         lines.append(f'{RECORDING_REASON}: {t[RECORDING_REASON]} recording(s) skipped')
     lines.append('')
-    lines.append(f"{'split':<6} {'samples':>8}  scene / lighting / drone")
+    lines.append(f"{'split':<6} {'samples':>8} {'recs':>5}  scene / lighting / drone")
     for s, d in summary['per_split'].items():
         desc = '; '.join(', '.join(f'{k}={v}' for k, v in sorted(d[key].items()))
                          for key in ('scene', 'lighting', 'drone_model'))
-        lines.append(f"{s:<6} {d['samples']:>8}  {desc}")
+        lines.append(f"{s:<6} {d['samples']:>8} {d.get('recordings', 0):>5}  {desc}")
+    sp = summary.get('splits')
+    if sp:
+        srcs = defaultdict(int)
+        for _split, src in sp['recording_splits'].values():
+            srcs[src] += 1
+        how = (f"whole recordings ({', '.join(f'{k}={v}' for k, v in sorted(srcs.items()))})"
+               if sp['mode'] == 'recording'
+               else f"time blocks, guard {sp.get('guard_s', 0.0)} s")
+        lines.append(f"split by {how}; every condition ({sp['conditions']}) in every split: "
+                     + ('yes' if sp['all_conditions_in_every_split'] else 'NO (see warnings)'))
+    if t.get('radar_missing_sweeps'):
+        lines.append(f"radar sweeps missing (stamp gaps): {t['radar_missing_sweeps']}")
     for st in summary['recordings']:
         if st.get('log_issues'):
             lines.append(f"log issues {st['recording']}: " + ', '.join(
@@ -124,7 +153,7 @@ def format_summary(summary: dict) -> str:
     co = summary['totals'].get('clock_offset')
     if co:
         lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "
-                     f"assumed_zero={co['assumed_zero']}" + (
+                     f"assumed_zero={co['assumed_zero']}, skipped={co['skipped']}" + (
                          ' (' + ', '.join(f'{k}={v}' for k, v in sorted(co['refused'].items()))
                          + ')' if co['refused'] else '')
                      + ('; estimates with warnings: ' + ', '.join(

@@ -11,7 +11,6 @@ row falls on a whole UTC second (the simulator starts its logs so) and otherwise
 less than one row period, which the recording's clock offset (meta.json) absorbs.
 """
 import csv
-import io
 import re
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -88,10 +87,21 @@ class _Table:
         return out * fac
 
 
+def _lines(text: str) -> List[str]:
+    r"""The lines of a file read in text mode (``\r\n`` / ``\r`` already ``\n``), split at
+    ``\n`` only: ``str.splitlines`` also splits at ``\f``, ``\v``, ``\x1c``-``\x1e``,
+    ``\x85``, U+2028 and U+2029, which would cut one row with such a byte into two (both
+    counted bad, and every later row number off by one)."""
+    lines = text.split('\n')
+    if lines and lines[-1] == '':
+        lines.pop()
+    return lines
+
+
 def _split_first_lines(path: Path, text: str):
     """``(sep, header_line_index, lines)``: the separator from a ``sep=`` line or sniffed
     from the header line (the most frequent of ``, ; tab``)."""
-    lines = text.splitlines()
+    lines = _lines(text)
     if not lines:
         raise RecordingError(path, '<header>', 'empty file')
     first = lines[0].lstrip('\ufeff')
@@ -122,20 +132,26 @@ def _read_table(path, strict: bool = True) -> _Table:
     for j, raw in enumerate(header):
         name, unit = parse_header(raw)
         cols.setdefault(name, []).append((j, unit, raw))
-    reader = csv.reader(io.StringIO('\n'.join(text.splitlines()[h + 1:])), delimiter=sep)
-    rows, line_no = [], []
-    for r in reader:
-        if r and any(x.strip() for x in r):
+    # one row per physical line: a stray quote in one cell must not swallow the lines after
+    # it into one quoted field (rows lost uncounted); DJI exports have no multi-line cells
+    rows, line_no, broken = [], [], {}
+    for ln, line in enumerate(_lines(text)[h + 1:], start=h + 2):
+        try:
+            r = next(csv.reader([line], delimiter=sep), [])
+        except csv.Error as e:        # e.g. a cell over the csv module's field size limit
+            r, broken[ln] = [], str(e)
+        if ln in broken or (r and any(x.strip() for x in r)):
             rows.append(r)
-            line_no.append(reader.line_num + h + 1)
+            line_no.append(ln)
     if not rows:
         raise RecordingError(path, '<rows>', 'no data rows')
     width = len(header)
     short = []
     for r, ln in zip(rows, line_no):
         if len(r) < width:
-            err = RecordingError(path, '<rows>', f'row {ln} has {len(r)} fields, header '
-                                                 f'has {width}')
+            why = (f'unreadable: {broken[ln]}' if ln in broken else
+                   f'has {len(r)} fields, header has {width}')
+            err = RecordingError(path, '<rows>', f'row {ln} {why}')
             if strict:
                 raise err
             short.append(str(err))
@@ -181,10 +197,20 @@ def _start_plus_elapsed(secs: np.ndarray, elapsed: np.ndarray, path, column: str
     return start + elapsed
 
 
+_GPS_LEVEL_MAX = 255
+
+
 def _gps_level(tab: _Table, entry, issues: Dict[str, int]) -> np.ndarray:
     """(R,) int GPS levels; a blank cell is :data:`NO_GPS_LEVEL`, counted as
-    ``no_gps_level`` in ``issues``."""
+    ``no_gps_level`` in ``issues``; a number that is no level (not a whole number 0..255:
+    DJI writes 0-5 in a byte) is an unparseable cell (the row dropped as ``bad_row``, or
+    raises with strict), not cast to an arbitrary int."""
     v = tab.num(entry, si=False)
+    odd = np.isfinite(v) & ((v != np.round(v)) | (v < 0) | (v > _GPS_LEVEL_MAX))
+    for i in np.flatnonzero(odd):
+        tab.reject(int(i), entry[2].strip(), f'GPS level {tab.rows[i][entry[0]]!r} is not a '
+                                             f'whole number 0..{_GPS_LEVEL_MAX}')
+    v = np.where(odd, NO_GPS_LEVEL, v)
     blank = ~np.isfinite(v)
     if blank.any():
         issues['no_gps_level'] = issues.get('no_gps_level', 0) + int(blank.sum())
@@ -474,7 +500,7 @@ def detect_layout(path) -> str:
             return 'dji-log-parser'
         if any(u is not None for n, u in parsed if n.startswith(('OSD.', 'CUSTOM.'))):
             return 'flightreader'
-    first = head.splitlines()[h] if head.splitlines() else ''
+    first = _lines(head)[h] if len(_lines(head)) > h else ''
     raise RecordingError(path, '<header>', f'unknown flight-log layout; supported: '
                                            f'{sorted(READERS)} (Airdata: time(millisecond), '
                                            f'datetime(utc), latitude, xSpeed; dji-log-parser: '

@@ -4,8 +4,10 @@ history / radar sweeps attached to each key frame.
 Key frames are picked on a ``key_hz`` UTC grid over the camera span (the nearest camera frame
 within a tolerance), with ``num_history`` previous camera frames and the ``num_radar_sweeps``
 latest radar sweeps; a candidate whose frames or sweeps are missing is reported with a
-message (the converter counts it under a skip reason). Stamps are integer nanoseconds
-(:data:`NS` per second).
+message (the converter counts it under a skip reason). Radar sweeps missing from the
+stamps (a driver that publishes no empty cloud) are counted by :func:`missing_sweeps`; the
+``num_radar_sweeps`` latest sweeps present are stacked as long as the oldest is young
+enough. Stamps are integer nanoseconds (:data:`NS` per second).
 """
 import numpy as np
 
@@ -84,4 +86,17 @@ def select_radar(radar_stamps: np.ndarray, key_ns: int, num: int, tolerance_s: f
     return idx, None
 
 
-__all__ = ['NS', 'reference_ns', 'key_grid', 'select_history', 'select_radar']
+def missing_sweeps(radar_stamps, radar_hz: float, gap_periods: float) -> int:
+    """Radar sweeps missing between consecutive ``radar_stamps`` (sorted ns): each gap of more
+    than ``gap_periods`` periods at ``radar_hz`` counts ``round(gap * radar_hz) - 1``.
+    Drivers that publish no empty cloud (TI ROS 2) leave such gaps; nothing else tells."""
+    st = np.asarray(radar_stamps, np.int64)
+    if len(st) < 2 or not radar_hz > 0:
+        return 0
+    gaps = np.diff(st) / NS * radar_hz                  # in periods
+    big = gaps[gaps > gap_periods]
+    return int(np.sum(np.maximum(np.round(big).astype(np.int64) - 1, 0)))
+
+
+__all__ = ['NS', 'reference_ns', 'key_grid', 'select_history', 'select_radar',
+           'missing_sweeps']

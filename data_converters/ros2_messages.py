@@ -292,7 +292,8 @@ def check_jpeg_bytes(data: bytes, cfg: dict) -> Tuple[bytes, Tuple[int, int], in
         with Image.open(io.BytesIO(data)) as im:
             size = im.size
             im.verify()
-    except (UnidentifiedImageError, OSError, SyntaxError) as e:
+    except (UnidentifiedImageError, OSError, SyntaxError,
+            Image.DecompressionBombError) as e:   # the bomb: PIL's pixel limit
         raise _Skip('bad_jpeg', 'CompressedImage.data', f'corrupt JPEG: {e}') from None
     return data, size, trimmed
 
@@ -305,6 +306,9 @@ def camera_calib_from_info(msg, cfg: dict) -> CameraCalib:
     k = np.asarray(msg.k, np.float64).reshape(-1)
     if k.size != 9 or not np.all(np.isfinite(k)):
         raise _FieldError('CameraInfo.k', f'expected 9 finite numbers, got {k.tolist()}')
+    if not (k[0] > 0 and k[4] > 0):     # calib.json needs positive focal lengths
+        raise _FieldError('CameraInfo.k', f'focal lengths K[0][0] = {k[0]}, K[1][1] = {k[4]} '
+                                          'must be positive')
     if abs(k[1]) > cfg['max_skew_px']:
         raise _FieldError('CameraInfo.k', f'skew K[0][1] = {k[1]} is not supported')
     for name in ('binning_x', 'binning_y'):
@@ -324,6 +328,8 @@ def camera_calib_from_info(msg, cfg: dict) -> CameraCalib:
     n = DISTORTION_MODELS[ours]
     if len(d) != n:
         raise _FieldError('CameraInfo.d', f'{model} needs {n} coefficients, got {len(d)}')
+    if not np.all(np.isfinite(d)):
+        raise _FieldError('CameraInfo.d', f'expected finite coefficients, got {d}')
     if int(msg.width) <= 0 or int(msg.height) <= 0:
         raise _FieldError('CameraInfo.width/height',
                           f'must be positive, got {msg.width}x{msg.height}')

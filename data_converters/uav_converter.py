@@ -12,8 +12,11 @@ One pass per recording:
    and the ``num_radar_sweeps`` latest radar sweeps, interpolate the drone pose to the key
    time (cubic Hermite on positions with the logged velocities, linear velocity, yaw on the
    circle) and build the sample;
-4. assign contiguous time blocks to train/val/test and drop samples whose history/radar
-   window straddles two splits (``split_guard``).
+4. put the sample in its split: ``split_mode='recording'`` (default) sends the whole
+   recording to one split (its meta.json ``extra.split`` tag, else dealt per condition by
+   :func:`assign_recordings`); ``'block'`` assigns contiguous time blocks to train/val/test
+   and drops samples whose data window comes within ``split_guard_s / 2`` of a block of
+   another split (``split_guard``).
 
 Every key-frame candidate is either kept or counted under exactly one skip reason
 (``REASONS``), with examples naming the file and field at fault in the summary.
@@ -36,10 +39,10 @@ import os
 import shutil
 import time
 import zlib
-from collections import OrderedDict
+from collections import OrderedDict, defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -49,11 +52,12 @@ from srcf_uav.recording import (Recording, RecordingError, check_jpeg, list_reco
 from . import config_utils
 from .clock_align import align_recording
 from .conversion_summary import format_summary, summarize
-from .converter_config import DEFAULT_CONFIG, REASONS, RECORDING_REASON, SPLITS, load_config
+from .converter_config import (DEFAULT_CONFIG, REASONS, RECORDING_REASON, SPLIT_MODES, SPLITS,
+                               load_config)
 from .dji_log_layouts import KEPT_ROW_ISSUES
 from .dji_log_reader import read_flight_log
 from .drones import get_drone
-from .key_frames import NS, key_grid, reference_ns, select_history, select_radar
+from .key_frames import NS, key_grid, missing_sweeps, reference_ns, select_history, select_radar
 from .pose_track import grid_axes, log_to_track
 from .sample_geometry import NUM_PTS_FEATS, box_to_2d, points_in_box, project, radar_to_platform
 
@@ -82,6 +86,30 @@ def assign_blocks(n_blocks: int, ratios: Dict[str, float], seed: int, name: str)
     else:
         labels = list(rng.choice(names, size=n_blocks, p=r))
     return [str(s) for s in rng.permutation(labels)]
+
+
+def assign_recordings(recordings: Sequence[Tuple[str, tuple, Optional[str]]],
+                      ratios: Dict[str, float], seed: int,
+                      use_tags: bool = True) -> Dict[str, Tuple[str, str]]:
+    """Split of whole recordings: ``recordings`` is ``(name, condition, tag)`` with the
+    condition ``(scene, lighting, drone)`` and the meta.json ``extra.split`` tag (None: none).
+    A tagged recording goes to its tag (source ``'tag'``, when ``use_tags``); the others are
+    dealt per condition with :func:`assign_blocks` (source ``'dealt'``: each split of
+    positive ratio gets one recording of a condition before any gets a second, the order
+    seeded by ``seed`` and the condition). Returns ``{name: (split, source)}``."""
+    out = {}
+    groups = defaultdict(list)
+    for name, cond, tag in recordings:
+        if use_tags and tag is not None:
+            out[name] = (str(tag), 'tag')
+        else:
+            groups[tuple(cond)].append(name)
+    for cond in sorted(groups, key=str):
+        names = sorted(groups[cond])
+        labels = assign_blocks(len(names), ratios, seed, '/'.join(str(c) for c in cond))
+        for name, split in zip(names, labels):
+            out[name] = (split, 'dealt')
+    return out
 
 
 # ============================================================================ per recording
@@ -121,8 +149,10 @@ class RecordingConverter:
                           drone_model=None, camera_frames=0, radar_sweeps=0, log_rows=0,
                           valid_log_rows=0, key_candidates=0, kept=0,
                           skipped={r: 0 for r in REASONS}, kept_per_split={s: 0 for s in SPLITS},
-                          blocks={s: 0 for s in SPLITS}, log_issues={}, warnings=[],
+                          blocks={s: 0 for s in SPLITS}, split=None, split_source=None,
+                          split_tag=None, radar_missing_sweeps=0, log_issues={}, warnings=[],
                           examples={}, error=None, clock=None)
+        self.split: Optional[str] = None   # recording mode: set by convert() (else dealt alone)
         self._radar_cache: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self._image_ok: Dict[int, Optional[RecordingError]] = {}
         self.loaded: Optional[bool] = None   # None: load() not tried yet
@@ -137,7 +167,7 @@ class RecordingConverter:
                 self.drone = get_drone(rec.meta.drone_model)
             except ValueError as e:
                 raise RecordingError(rec.root / Recording.META, 'drone_model', str(e)) from None
-            self.log = read_flight_log(rec.flight_log_path)
+            self.log = read_flight_log(rec.flight_log_path, strict=self.strict)
             self.cam = rec.camera_stamps()
             self.radar = rec.radar_stamps()
             from .geo import PlatformFrame
@@ -155,6 +185,20 @@ class RecordingConverter:
         m = rec.meta
         self.stats.update(scene=m.scene, lighting=m.lighting, drone_model=m.drone_model,
                           camera_frames=int(len(self.cam)), radar_sweeps=int(len(self.radar)))
+        tag = (m.extra or {}).get('split')
+        if tag is not None and tag not in SPLITS:
+            self.stats['warnings'].append(
+                f'{rec.root / Recording.META}: extra.split {tag!r} is not one of {SPLITS}; '
+                f'ignored (the recording is dealt like an untagged one)')
+            tag = None
+        self.stats['split_tag'] = tag
+        n_miss = missing_sweeps(self.radar, m.radar_hz, self.cfg.radar_gap_periods)
+        self.stats['radar_missing_sweeps'] = n_miss
+        if n_miss:
+            self.stats['warnings'].append(
+                f'{rec.root / Recording.RADAR_DIR}: {n_miss} radar sweep(s) missing at '
+                f'{m.radar_hz} Hz (stamp gaps > {self.cfg.radar_gap_periods} periods: empty '
+                f'clouds not published or messages dropped)')
         dropped = sum(v for k, v in self.log.issues.items() if k not in KEPT_ROW_ISSUES)
         self.stats['log_rows'] = int(len(self.log) + dropped)
         self.stats['valid_log_rows'] = int((self.log.gps_level >= self.cfg.min_gps_level).sum())
@@ -222,6 +266,18 @@ class RecordingConverter:
                 'distortion_model': cam.distortion_model,
                 'distortion': [float(v) for v in cam.distortion]}
 
+    def _recording_split(self) -> str:
+        """Recording mode: the split given by convert(), else this recording dealt alone."""
+        if self.split is None:
+            st = self.stats
+            cond = (st['scene'], st['lighting'], st['drone_model'])
+            self.split, src = assign_recordings(
+                [(self.path.name, cond, st['split_tag'])], dict(self.cfg.split_ratios),
+                self.cfg.seed, self.cfg.use_split_tags)[self.path.name]
+            st['split_source'] = src
+        self.stats['split'] = self.split
+        return self.split
+
     def _blocks(self):
         """Block length (s; the camera span cut into ``round(span / block_s)`` equal blocks,
         at least ``min_blocks_per_split`` per split of positive ratio so that every recording,
@@ -236,11 +292,14 @@ class RecordingConverter:
             self.stats['blocks'][s] += 1
         return span / n if span > 0 else float('inf'), splits
 
-    def _clock_offset(self, ref_ns: int, north: np.ndarray, east: np.ndarray) -> float:
+    def _clock_offset(self, ref_ns: int, north: np.ndarray, east: np.ndarray
+                      ) -> Optional[float]:
         """meta.json's ``clock_offset_s`` when set (it wins); else the estimate of
         :mod:`clock_align` when ``clock_align.enabled``; else (or when that refuses) 0 s
-        with a warning. Records ``stats['clock']``: ``source`` (meta | estimated |
-        assumed_zero), ``offset_s`` and the estimator's result."""
+        with a warning, or None (the recording skipped, counted as ``bad_recording``) when
+        ``clock_align.on_failure='skip_recording'``. Records ``stats['clock']``: ``source``
+        (meta | estimated | assumed_zero | refused), ``offset_s`` and the estimator's
+        result."""
         meta_path = self.path / Recording.META
         off = self.rec.meta.clock_offset_s
         if off is not None:
@@ -261,10 +320,21 @@ class RecordingConverter:
                 f'{meta_path}: clock_offset_s estimated {res.offset_s:+.4f} s with a warning: '
                 f'{w}' for w in res.warnings)
             return float(res.offset_s)
+        refused = (f'clock_offset_s is null and clock alignment refused ({res.status}: '
+                   f'{res.reason})')
+        if ca.get('on_failure', 'assume_zero') == 'skip_recording':
+            # a counted bad recording rather than labels shifted by the unknown offset
+            self.stats['clock'] = dict(res.as_dict(), source='refused', offset_s=None)
+            err = RecordingError(meta_path, 'clock_offset_s', f'{refused}; recording skipped '
+                                                              '(clock_align.on_failure)')
+            if self.strict and RECORDING_REASON in self.strict_reasons:
+                raise err
+            self.stats['error'], self.stats['error_path'] = str(err), err.path
+            self.stats['error_field'] = err.field
+            return None
         self.stats['clock'] = dict(res.as_dict(), source='assumed_zero', offset_s=0.0)
         self.stats['warnings'].append(
-            f'{meta_path}: clock_offset_s is null and clock alignment refused '
-            f'({res.status}: {res.reason}); assuming 0 s (drone log clock = sensor clock)')
+            f'{meta_path}: {refused}; assuming 0 s (drone log clock = sensor clock)')
         return 0.0
 
     # ---------------------------------------------------------------- main loop
@@ -287,12 +357,26 @@ class RecordingConverter:
         ref_ns = reference_ns(self.cam)
         north, east = grid_axes(self.frame, cfg)
         offset = self._clock_offset(ref_ns, north, east)
+        if offset is None:                 # refused and skipped: counted as bad_recording
+            return samples, self.stats
         track = log_to_track(self.log, self.frame, offset, ref_ns / NS, cfg.min_gps_level,
                              north, east)
         key_ns = np.where(self.key_idx >= 0, self.cam[np.clip(self.key_idx, 0, None)], self.grid)
+        # capture times = stamps - the drivers' latencies (the pose and dt are those of capture)
+        lat = dict(cfg.get('sensor_latency_s') or {})
+        lat_cam = int(round(float(lat.get('camera', 0.0)) * NS))
+        lat_rad = int(round(float(lat.get('radar', 0.0)) * NS))
+        radar_cap = self.radar - lat_rad
         valid, pos, vel, yaw, gps = track.interpolate(
-            (key_ns - ref_ns) / NS, cfg.max_log_gap_s, cfg.pose_time_eps_s)
-        block_len, block_split = self._blocks()
+            (key_ns - lat_cam - ref_ns) / NS, cfg.max_log_gap_s, cfg.pose_time_eps_s)
+        mode = cfg.split_mode
+        if mode not in SPLIT_MODES:
+            raise ValueError(f'converter config split_mode: {mode!r} not in {SPLIT_MODES}')
+        if mode == 'recording':
+            rec_split = self._recording_split()
+        else:
+            block_len, block_split = self._blocks()
+        guard_ns = int(round(cfg.split_guard_s * NS / 2))
         t_cam0 = int(self.cam[0])
 
         def block_of(ns):
@@ -326,13 +410,13 @@ class RecordingConverter:
             if hist is None:
                 self._skip(token, 'missing_history', self.rec.camera_path(bad), 'img_sweeps', msg)
                 continue
-            sweeps, msg = select_radar(self.radar, kns, cfg.num_radar_sweeps,
+            sweeps, msg = select_radar(radar_cap, kns - lat_cam, cfg.num_radar_sweeps,
                                        cfg.radar_tolerance_s, max_radar_age)
             if sweeps is None:
                 self._skip(token, 'missing_radar', radar_dir, 'radar.sweeps', msg)
                 continue
             if not valid[k]:
-                t_sensor = kns / NS
+                t_sensor = (kns - lat_cam) / NS
                 self._skip(token, 'no_valid_pose', log_path, 'gpslevel',
                            f'no log row with GPSLevel >= {cfg.min_gps_level} within '
                            f'{cfg.max_log_gap_s} s on both sides of sensor time '
@@ -340,14 +424,18 @@ class RecordingConverter:
                            f'{offset} s)')
                 continue
             start_ns = min(int(self.cam[hist[-1]]), int(self.radar[sweeps[-1]]))
-            b0, b1 = block_of(start_ns), block_of(kns)
-            spans = {block_split[b] for b in range(b0, b1 + 1)}
-            if len(spans) > 1:
-                self._skip(token, 'split_guard', self.rec.root, 'split',
-                           f'history/radar window from {start_ns} ns reaches blocks of splits '
-                           f'{sorted(spans)}')
-                continue
-            split = block_split[b1]
+            end_ns = max(kns, int(self.radar[sweeps[0]]))
+            if mode == 'recording':
+                split = rec_split
+            else:
+                b0, b1 = block_of(start_ns - guard_ns), block_of(end_ns + guard_ns)
+                spans = {block_split[b] for b in range(b0, b1 + 1)}
+                if len(spans) > 1:
+                    self._skip(token, 'split_guard', self.rec.root, 'split',
+                               f'history/radar window {start_ns}..{end_ns} ns within '
+                               f'{cfg.split_guard_s / 2} s of blocks of splits {sorted(spans)}')
+                    continue
+                split = block_split[block_of(kns)]
             centre = pos[k]
             box = [float(centre[0]), float(centre[1]), float(centre[2] - lwh[2] / 2),
                    float(lwh[0]), float(lwh[1]), float(lwh[2]), float(yaw[k])]
@@ -368,12 +456,15 @@ class RecordingConverter:
             if err is not None:
                 self._skip(token, 'bad_image', err.path, err.field, str(err), err)
                 continue
+            n_gap = missing_sweeps(self.radar[sweeps[::-1]], meta.radar_hz,
+                                   cfg.radar_gap_periods)
             stacked, sweep_infos = [], []
             try:
                 for i in sweeps:
                     sns = int(self.radar[i])
                     pts = self._read_radar(sns, token)
-                    stacked.append(radar_to_platform(pts, calib.radar2platform, (sns - kns) / NS,
+                    dt = ((sns - lat_rad) - (kns - lat_cam)) / NS      # capture times
+                    stacked.append(radar_to_platform(pts, calib.radar2platform, dt,
                                                      cfg.radar_constant_db,
                                                      cfg.min_radar_range_m))
                     rel = self._rel_file(Recording.RADAR_DIR, sns, '.bin')
@@ -405,7 +496,8 @@ class RecordingConverter:
                 'img_sweeps': [{CAM: self._camera_info(s)} for s in stamps[1:]],
                 'radar': {'points_path': f'{self.points_dir}/{token}.bin',
                           'num_pts_feats': NUM_PTS_FEATS,
-                          'radar2lidar': _mat(calib.radar2platform), 'sweeps': sweep_infos},
+                          'radar2lidar': _mat(calib.radar2platform), 'sweeps': sweep_infos,
+                          'missing_sweeps': int(n_gap)},
                 'instances': [inst]}
             samples[split].append(sample)
             self.stats['kept'] += 1
@@ -428,6 +520,14 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
     shutil.rmtree(out_dir / RADAR_POINTS_DIR.format(tag=extra_tag), ignore_errors=True)
     convs = [RecordingConverter(p, out_dir, cfg, strict, extra_tag=extra_tag) for p in paths]
     total = sum(c.stats['key_candidates'] for c in convs if c.load())
+    if cfg.split_mode == 'recording':
+        ok = [c for c in convs if c.loaded]
+        assigned = assign_recordings(
+            [(c.path.name, (c.stats['scene'], c.stats['lighting'], c.stats['drone_model']),
+              c.stats['split_tag']) for c in ok],
+            dict(cfg.split_ratios), cfg.seed, cfg.use_split_tags)
+        for c in ok:
+            c.split, c.stats['split_source'] = assigned[c.path.name]
     bar = None
     if cfg.show_progress and verbose:
         from mmengine.utils import ProgressBar
@@ -470,5 +570,6 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
     return summary
 
 
-__all__ = ['CLASSES', 'CAM', 'INFO_VERSION', 'RADAR_POINTS_DIR', 'assign_blocks', 'Skip',
+__all__ = ['CLASSES', 'CAM', 'INFO_VERSION', 'RADAR_POINTS_DIR', 'assign_blocks',
+           'assign_recordings', 'Skip',
            'RecordingConverter', 'convert']

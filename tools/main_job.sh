@@ -1,12 +1,16 @@
 #!/usr/bin/env bash
-# The main job: install (idempotent), simulate a small radar-camera UAV dataset, convert it
-# to mmdet3d info files (prints the converter's summary table), write browse images, train
+# The main job: install (idempotent), simulate a small radar-camera UAV dataset (train, val
+# and test recordings from separate seeds, sizes from the simulator config's split_sizes),
+# convert it to mmdet3d info files with the recording split (each recording whole in its
+# tagged split; prints the converter's summary table), write browse images, train
 # the CPU-sized SRCF-UAV config with mim, test it with UAVMetric (`mim test`), do the same
 # for the SparseBEV baseline at the same size and budget, then print the paper's Table I /
 # Table V for both and write Figs. 5/6-style visualisations.
 #   bash tools/main_job.sh [work_dir]        (default: work_dirs/main_job)
 # Environment: SIM_CONFIG, SEED, TRAIN_CONFIG, BASELINE_CONFIG override the simulator
-# config, its seed and the two model configs; BASELINE=0 skips the baseline.
+# config, the train seed (val and test use SEED + SPLIT_SEED_STEP and + 2 x that) and the two
+# model configs; SIM_WORKERS the simulator processes; BASELINE=0 skips the baseline;
+# STOP_AFTER_CONVERT=1 stops after step 2 (data only).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$here/tools/install.sh"
@@ -20,13 +24,29 @@ export OMP_NUM_THREADS="${OMP_NUM_THREADS:-2}" MPLBACKEND=Agg
 mkdir -p "$work"
 start=$(date +%s)
 
-echo "== 1/6 simulate ($sim_cfg, seed $seed) -> $work/data/recordings"
-"$py" data_converters/simulate.py --config "$sim_cfg" --out-dir "$work/data/recordings" \
-  --seed "$seed"
+seed_step="${SPLIT_SEED_STEP:-1000}"     # train / val / test seeds apart (independent flights)
+rm -rf "$work/data/recordings"
+i=0
+for split in train val test; do
+  split_seed=$(( seed + i * seed_step ))
+  i=$(( i + 1 ))
+  echo "== 1/6 simulate $split ($sim_cfg, seed $split_seed) -> $work/data/recordings"
+  t0=$(date +%s)
+  OMP_NUM_THREADS=1 "$py" data_converters/simulate.py --config "$sim_cfg" \
+    --out-dir "$work/data/recordings" --seed "$split_seed" --split "$split" \
+    --workers "${SIM_WORKERS:-2}"
+  echo "== simulate $split: $(( $(date +%s) - t0 )) s"
+done
 
-echo "== 2/6 convert -> $work/data (info files)"
+echo "== 2/6 convert -> $work/data (info files, recording split)"
+t0=$(date +%s)
 "$py" data_converters/create_data.py uav --root-path "$work/data/recordings" \
   --out-dir "$work/data" --extra-tag uav --config configs/converters/uav_small.py
+echo "== convert: $(( $(date +%s) - t0 )) s"
+if [ "${STOP_AFTER_CONVERT:-0}" != 0 ]; then
+  echo "== stopped after convert (STOP_AFTER_CONVERT) in $(( $(date +%s) - start )) s"
+  exit 0
+fi
 
 echo "== 3/6 browse images -> $work/browse"
 "$py" tools/browse_dataset.py configs/_base_/datasets/uav_radar_camera.py --split val \

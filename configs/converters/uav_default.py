@@ -19,13 +19,23 @@ grid_correction = True
 # geodesic step (m) used to measure the grid directions of true north / east
 grid_probe_m = 1.0
 
+# ---------------------------------------------------------------- sensor latency
+# capture -> stamp latency (s) of each driver (a ROS driver stamps on arrival), subtracted
+# from the stamps before the drone pose, the radar sweeps' age (dt) and the clock alignment
+# are computed; the file names / info timestamps stay the stamps. 0: stamps = capture times
+# (unknown latency). With an estimated clock offset an unset radar latency is absorbed by the
+# estimate (the labels are then off by the camera - radar latency difference).
+sensor_latency_s = dict(camera=0.0, radar=0.0)
+
 # ---------------------------------------------------------------- clock alignment
 # When meta.json's clock_offset_s is null, estimate it from the recording: the drone's radar
 # range against the RTK range (data_converters/clock_align.py; docs/data_format.md "Time").
 # An explicit clock_offset_s in meta.json always wins. On failure the converter assumes 0 s,
-# warns and reports the reason.
+# warns and reports the reason (on_failure='assume_zero'), or skips the recording, counted
+# as bad_recording with the reason (on_failure='skip_recording').
 clock_align = dict(
     enabled=True,
+    on_failure='assume_zero',
     search_s=5.0,                 # candidate offsets within +- this (s)
     coarse_step_s=0.02,           # coarse grid (s): << range_sigma_m / the fastest range rate
     fine_step_s=0.002,            # refinement grid (s), then a parabola through the minimum
@@ -92,13 +102,37 @@ box_margin_m = 0.3
 
 # ---------------------------------------------------------------- splits
 split_ratios = dict(train=0.7, val=0.15, test=0.15)
-# contiguous time blocks (s) within a recording, one split each
+# 'recording': whole recordings, one split each (the default: simulated data; no sample of a
+# test flight sits next to a training sample of the same flight). A recording whose meta.json
+# `extra.split` names a split goes there (when use_split_tags); the others are dealt whole,
+# per condition (scene, lighting, drone) by split_ratios, each split of positive ratio
+# getting one recording of a condition before any gets a second (so a condition with at
+# least as many recordings as splits reaches every split).
+# 'block': contiguous time blocks within each recording, one split each (a few long real
+# recordings); the split guard below keeps the splits apart in time.
+split_mode = 'recording'
+use_split_tags = True
+# block mode: block length (s) ...
 block_s = 20.0
-# every recording is cut into at least this many blocks per split (of positive ratio), so
-# that every scene, lighting and drone appears in every split even for short recordings
+# ... and every recording is cut into at least this many blocks per split (of positive
+# ratio), so that every scene, lighting and drone appears in every split even for short
+# recordings
 min_blocks_per_split = 1
-# block -> split assignment seed (combined with the recording name)
+# block mode: a sample whose data window (oldest history frame / radar sweep .. key frame)
+# comes within split_guard_s / 2 of a block of another split is dropped (`split_guard`), so
+# the data of samples of two splits are at least split_guard_s apart (0: only samples whose
+# window straddles two blocks are dropped)
+split_guard_s = 2.0   # (estimate) a few radar and camera history windows
+# block -> split (block mode) and recording -> split (recording mode) assignment seed
+# (combined with the recording / condition name)
 seed = 0
+
+# ---------------------------------------------------------------- radar gaps
+# consecutive radar stamps more than this many radar periods apart (the rate from
+# meta.json) mark missing sweeps, round(gap * radar_hz) - 1 of them, counted per recording
+# as `radar_missing_sweeps` (the TI ROS 2 driver publishes no empty point cloud, a busy host
+# drops messages); key frames stack the latest sweeps present (radar_age_tolerance_periods)
+radar_gap_periods = 1.5
 
 # ---------------------------------------------------------------- run / report
 # skip reasons raised as RecordingError with --strict (any of the converter's REASONS)

@@ -1,5 +1,15 @@
-# The main job's small simulated dataset (16 recordings x 20 s): 4 s blocks give each
-# recording 5 blocks (3 train, 1 val, 1 test), so the split sizes follow the ratios.
+# The main job's small simulated dataset: train / val / test recordings simulated from
+# separate seeds (tools/main_job.sh), each tagged with its split in meta.json `extra.split`;
+# the recording split (the default) sends each recording whole to its tagged split.
 _base_ = ['./uav_default.py']
 
-block_s = 4.0
+split_mode = 'recording'
+use_split_tags = True
+# the simulator's driver latencies (configs/simulator/uav_sim_default.py camera_latency_s,
+# radar_latency_s): known for the simulated rig, as a measured latency would be for a real one
+sensor_latency_s = dict(camera=0.06, radar=0.04)
+# the main job's 8-12 s recordings: the clock alignment's motion / association minimums
+# lowered from 5 s (measured on the main job's 48 recordings, seeds 0 / 1000 / 2000: 40
+# estimated within 0.025 s of the true 0.25 s, 8 refused and counted; 21 / 27 with 5 s)
+# a benchmark keeps no sample whose labels are shifted by an unknown clock offset
+clock_align = dict(min_motion_s=2.0, min_associated_s=2.0, on_failure='skip_recording')

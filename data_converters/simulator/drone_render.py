@@ -7,7 +7,8 @@
   convex polygons on a supersampled patch around the drone (far parts first, back faces
   culled), box-downsampled (anti-aliasing), once per motion-blur sub-frame and averaged.
   Only the patch is rendered: cost does not grow with the image size. LEDs are point
-  emitters (hidden behind the body box) through the lens's bloom.
+  emitters (hidden behind the body box) through the lens's bloom: red at the front arms,
+  green at the rear (DJI's arm lights), blinking as configured (``leds``).
 
 Numbers: the ``drone`` dict of the ``camera`` dict of ``configs/simulator/_base_/camera.py``
 (its ``default`` shape, overridden per drone model).
@@ -119,19 +120,35 @@ def drone_geometry(drone: DroneSpec, shape: dict) -> Tuple[np.ndarray, List[dict
 class DroneRenderer:
     """Renders one ``drone`` through ``lens`` under ``exposure``'s lighting; ``cfg`` the
     ``camera`` dict (its ``drone`` dict: the shape, ``default`` updated by the drone's
-    key)."""
+    key; its ``leds``: colours and blinking); ``blink_phase`` the blinking LEDs' phase
+    (fraction of a period)."""
 
-    def __init__(self, drone: DroneSpec, cfg: dict, lens: Lens, exposure: Exposure):
+    def __init__(self, drone: DroneSpec, cfg: dict, lens: Lens, exposure: Exposure,
+                 blink_phase: float = 0.0):
         self.cfg, self.lens, self.exposure = cfg, lens, exposure
         shape = dict(cfg['drone']['default'])
         shape.update(cfg['drone'].get(drone.key, {}) or {})
         self._pts_body, self._parts, self._leds_body = drone_geometry(drone, shape)
         self._shape = shape
         self._body_idx = np.concatenate([p['idx'] for p in self._parts if p['kind'] == 'face'])
-        # LED energy = radiance * area * fx * fy / Z^2 (px units), Z applied per frame
+        # LED energy = radiance * area * fx * fy / Z^2 (px units), Z applied per frame;
+        # DJI's arm lights: red at the front arms, green at the rear ones (body x > 0 front)
         led_area = np.pi * shape['led_radius_m'] ** 2
-        self._led_energy = (srgb_to_linear(drone.led_color) * shape['led_radiance'] * led_area
-                            * lens.fx * lens.fy * exposure.emit_scale)
+        lc = cfg['drone']['leds']
+        self._led_front = self._leds_body[:, 0] > 0
+        colors = np.where(self._led_front[:, None], srgb_to_linear(lc['front_color']),
+                          srgb_to_linear(lc['rear_color']))
+        self._led_energy = (colors * shape['led_radiance'] * led_area
+                            * lens.fx * lens.fy * exposure.emit_scale)  # (M, 3)
+        self._blink_hz = np.where(self._led_front, lc['front_blink_hz'], lc['rear_blink_hz'])
+        self._duty = np.where(self._led_front, lc['front_duty'], lc['rear_duty'])
+        self._blink_phase = float(blink_phase)
+
+    def led_on(self, t: float) -> np.ndarray:
+        """(M,) 1.0 where an LED is lit at time ``t`` (s), else 0.0: a blinking LED (rate
+        > 0) is lit over the first ``duty`` of each period (phase per recording)."""
+        cyc = np.mod(t * self._blink_hz + self._blink_phase, 1.0)
+        return np.where((self._blink_hz <= 0) | (cyc < self._duty), 1.0, 0.0)
 
     def layers(self, states: List[DroneState], need_mask: bool = True):
         """Render the drone over the sub-frame states on a supersampled patch.
@@ -227,7 +244,8 @@ class DroneRenderer:
         leds = np.zeros((h, w, 3), np.float32)
         ok_l = ok_l & ~self._leds_behind_body(uv_p, z_p, ok_p, uv_l, z_l)
         if nl and ok_l.any():
-            e = np.tile(self._led_energy, (len(z_l), 1)) / (z_l[:, None] ** 2) / nsub
+            on = np.concatenate([self.led_on(st.t) for st in states])
+            e = np.tile(self._led_energy, (nsub, 1)) * on[:, None] / (z_l[:, None] ** 2) / nsub
             splat(leds, uv_l[ok_l, 0] - x0, uv_l[ok_l, 1] - y0, e[ok_l])
             leds = lens.bloom(leds)
         return x0, y0, col_d, alpha_d, opq_max, leds

@@ -1,14 +1,17 @@
 """Exposure and lighting of the simulated colour camera: how much signal a scene point makes.
 
-- **Auto exposure**: t_exp * gain = t_ref / light_level, the exposure capped at the frame
-  period, then the gain at ``max_gain`` (what is left under-exposes). Reflected light scales
+- **Auto exposure**: t_exp * gain = t_ref / light_level, the exposure capped at the
+  *sensor's* frame period (the Azure Kinect colour camera runs at 5, 15 or 30 fps: a 10 fps
+  dataset keeps every third frame of the 30 fps stream, so its exposure cap is 1/30 s), then
+  the gain at ``max_gain`` (what is left under-exposes). Reflected light scales
   with the light level, emitters (LEDs, lit windows, lights) do not.
 - **Diffuse lighting**: irradiance = ambient + sun * cos(normal, sun direction).
 - **Motion blur**: the sub-frame instants over [t_mid - t_exp/2, t_mid + t_exp/2], as many
   as the image motion needs (capped).
 
-Numbers: ``fps``, ``exposure``, ``motion_blur`` and the ``lighting`` entry of the ``camera``
-dict of ``configs/simulator/_base_/camera.py``. Signal units: 1 = sensor saturation.
+Numbers: ``sensor_fps``, ``sensor_fps_modes``, ``fps`` (the dataset's rate), ``exposure``,
+``motion_blur`` and the ``lighting`` entry of the ``camera`` dict of
+``configs/simulator/_base_/camera.py``. Signal units: 1 = sensor saturation.
 """
 import math
 from typing import Callable
@@ -16,6 +19,16 @@ from typing import Callable
 import numpy as np
 
 from .state import DroneState
+
+
+def max_exposure_s(cfg: dict) -> float:
+    """The exposure cap: the period of the sensor's frame rate ``sensor_fps`` (one of
+    ``sensor_fps_modes``), or of the dataset's ``fps`` where that is faster."""
+    sensor = float(cfg['sensor_fps'])
+    if sensor not in [float(m) for m in cfg['sensor_fps_modes']]:
+        raise ValueError(f'camera config: sensor_fps {sensor} is not one of the sensor\'s '
+                         f'modes {tuple(cfg["sensor_fps_modes"])}')
+    return 1.0 / max(sensor, float(cfg.get('fps', sensor)))
 
 
 class Exposure:
@@ -32,7 +45,7 @@ class Exposure:
         # auto exposure (sensors.md: exposure capped by the frame period, then gain)
         ex = cfg['exposure']
         need = ex['reference_exposure_s'] / light['light_level']
-        self.exposure_s = float(np.clip(need, ex['min_exposure_s'], 1.0 / cfg['fps']))
+        self.exposure_s = float(np.clip(need, ex['min_exposure_s'], max_exposure_s(cfg)))
         self.gain = float(np.clip(need / self.exposure_s, 1.0, ex['max_gain']))
         emit = self.exposure_s * self.gain / ex['reference_exposure_s'] * ex['exposure_scale']
         self.emit_scale = emit  # signal per unit emitted radiance

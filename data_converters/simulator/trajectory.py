@@ -8,9 +8,13 @@ distance) -> velocity lag
 step, so the stored trajectory is piecewise cubic with continuous position, velocity and
 acceleration (C2), and ``state_at`` evaluates it exactly between steps.
 
-Yaw follows the velocity heading with a lag when moving and turns freely while hovering;
-pitch and roll come from the thrust vector a multirotor needs (acceleration + drag +
-gravity). All numbers come from the simulator config's ``flight`` dict.
+Segments: hover (the waypoint stays), cruise (a new waypoint at a moderate speed) and dash
+(the farthest reachable waypoint of a batch, at a high speed: the paper's 0-15 m/s reach
+their top). Yaw is decoupled from the heading, per segment (``yaw_modes``): ``follow`` the
+velocity heading with a lag (a slow free turn while hovering), ``offset`` the heading plus
++-90 deg (sideways) or 180 deg (backward flight), ``hold`` a fixed yaw, ``spin`` at a
+constant rate. Pitch and roll come from the thrust vector a multirotor needs (acceleration
++ drag + gravity). All numbers come from the simulator config's ``flight`` dict.
 """
 import math
 from dataclasses import dataclass
@@ -30,7 +34,11 @@ _REQUIRED = ('max_horizontal_m', 'max_vertical_m', 'min_range_m', 'min_height_ab
              'hover_yaw_rate_dps', 'gravity_mps2', 'drag_per_s', 'rotor_rpm',
              'camera_pitch_deg', 'camera_fov_deg', 'fov_margin_deg', 'outside_fov_prob',
              'max_tries',
-             'waypoint_range_margin', 'brake_decel_mps2')
+             'waypoint_range_margin', 'brake_decel_mps2', 'dash_prob', 'dash_speed_mps',
+             'dash_max_range_m', 'move_time_frac', 'yaw_modes', 'yaw_offsets_deg', 'spin_rate_dps')
+
+# yaw modes of a segment (``yaw_modes`` keys, in this order)
+_YAW_MODES = ('follow', 'offset', 'hold', 'spin')
 
 # candidates drawn per rejection-sampling round of a waypoint
 _BATCH = 64
@@ -121,9 +129,10 @@ class Flight:
         return None
 
     @staticmethod
-    def _waypoint(cfg, rng, prev: Optional[np.ndarray]) -> np.ndarray:
+    def _waypoint(cfg, rng, prev: Optional[np.ndarray], farthest: bool = False) -> np.ndarray:
         """One waypoint: inside the envelope (with margins), mostly inside the camera FoV,
-        and (after ``prev``) reachable along a chord that keeps the minimum range."""
+        and (after ``prev``) reachable along a chord that keeps the minimum range;
+        ``farthest``: the candidate of the batch farthest from ``prev`` (a dash)."""
         half_h = math.radians(cfg['camera_fov_deg'][0] / 2 - cfg['fov_margin_deg'][0])
         half_v = math.radians(cfg['camera_fov_deg'][1] / 2 - cfg['fov_margin_deg'][1])
         pitch = math.radians(cfg['camera_pitch_deg'])
@@ -148,12 +157,24 @@ class Flight:
                 closest = prev + s[:, None] * d
                 # waypoint_range_margin: the controller's path bends a little off the chord
                 ok &= np.linalg.norm(closest, axis=1) >= r_lo
+            if farthest:  # dashes stay where the sensors still see a small drone
+                ok &= rh <= cfg['dash_max_range_m']
             idx = np.flatnonzero(ok)
+            if len(idx) and farthest and prev is not None:
+                return pts[idx[np.argmax(np.linalg.norm(pts[idx] - prev, axis=1))]]
             if len(idx):
                 return pts[idx[0]]
         raise RuntimeError('config flight: cannot draw a waypoint inside the envelope and '
                            'the camera FoV; check camera_fov_deg, fov_margin_deg, '
                            'max_vertical_m, ground_z')
+
+    @staticmethod
+    def _travel_s(cfg, dist: float, speed: float) -> float:
+        """Time (s) to fly ``dist`` m at cruise ``speed`` m/s: the cruise, the extra time
+        of accelerating and braking, and the controller's lags."""
+        v = min(speed, math.sqrt(cfg['accel_max_mps2'] * dist))
+        return (dist / max(v, 1e-6) + v / (2 * cfg['accel_max_mps2'])
+                + v / (2 * cfg['brake_decel_mps2']) + cfg['target_tau_s'] + cfg['vel_tau_s'])
 
     @classmethod
     def _integrate(cls, cfg, rng, t_start: float, span_s: float) -> 'Flight':
@@ -162,22 +183,47 @@ class Flight:
         k_steps = int(math.ceil(span_s * hz)) + 1
         # the segment schedule
         seg_t, seg_w, seg_s, seg_yr, seg_h = [], [], [], [], []
-        w = cls._waypoint(cfg, rng, None)
+        seg_mode, seg_yaw = [], []  # yaw mode index; its target offset / yaw / rate (rad)
+        modes = cfg['yaw_modes']
+        mode_p = np.array([modes[m] for m in _YAW_MODES], np.float64)
+        mode_p /= mode_p.sum()
+        vcap = cfg['speed_cap_mps']
+        w = w_init = cls._waypoint(cfg, rng, None)  # where the flight starts
         t = 0.0
         while t <= span_s:
-            hover = rng.random() < cfg['hover_prob']
+            u = rng.random()
+            hover = u < cfg['hover_prob']
             if hover:
                 dur = rng.uniform(*cfg['hover_s'])
                 speed = cfg['speed_min_mps']
             else:
-                w = cls._waypoint(cfg, rng, w)
-                dur = rng.uniform(*cfg['segment_s'])
-                speed = rng.uniform(cfg['speed_min_mps'], cfg['speed_cap_mps'])
+                dash = u < cfg['hover_prob'] + cfg['dash_prob']
+                prev, w = w, cls._waypoint(cfg, rng, w, farthest=dash)
+                if dash:
+                    lo, hi = cfg['dash_speed_mps']
+                    speed = rng.uniform(min(lo, vcap), min(hi, vcap))
+                else:
+                    speed = rng.uniform(cfg['speed_min_mps'], vcap)
+                # the next segment starts about when this one arrives (a fraction of the
+                # travel time: early = fly through, late = a short stop), within segment_s
+                dur = float(np.clip(cls._travel_s(cfg, np.linalg.norm(w - prev), speed)
+                                    * rng.uniform(*cfg['move_time_frac']), *cfg['segment_s']))
             seg_t.append(t)
             seg_w.append(w)
             seg_s.append(speed)
             seg_yr.append(math.radians(rng.uniform(*cfg['hover_yaw_rate_dps'])))
             seg_h.append(hover)
+            mode = int(rng.choice(len(_YAW_MODES), p=mode_p))
+            if _YAW_MODES[mode] == 'offset':
+                target = math.radians(float(rng.choice(cfg['yaw_offsets_deg'])))
+            elif _YAW_MODES[mode] == 'hold':
+                target = rng.uniform(-math.pi, math.pi)
+            elif _YAW_MODES[mode] == 'spin':
+                target = math.radians(rng.uniform(*cfg['spin_rate_dps'])) * rng.choice((-1, 1))
+            else:
+                target = 0.0
+            seg_mode.append(mode)
+            seg_yaw.append(target)
             t += dur
         seg_t.append(float('inf'))
 
@@ -186,9 +232,10 @@ class Flight:
         a_yaw = 1 - math.exp(-dt / cfg['yaw_tau_s'])
         kp, tv, ta = cfg['pos_gain_per_s'], cfg['vel_tau_s'], cfg['acc_tau_s']
         brake2 = 2 * cfg['brake_decel_mps2']
-        amax, jmax, vcap = cfg['accel_max_mps2'], cfg['jerk_max_mps3'], cfg['speed_cap_mps']
+        amax, jmax = cfg['accel_max_mps2'], cfg['jerk_max_mps3']
         follow, ky = cfg['yaw_follow_speed_mps'], cfg['yaw_gain_per_s']
         rmax = math.radians(cfg['yaw_rate_max_dps'])
+        spin, hold = _YAW_MODES.index('spin'), _YAW_MODES.index('hold')
 
         P = np.empty((k_steps, 3))
         V = np.zeros((k_steps, 3))
@@ -197,7 +244,7 @@ class Flight:
         PSI = np.empty(k_steps)
         R = np.zeros(k_steps)
         # plain floats: this loop runs K times per flight
-        px, py, pz = (float(x) for x in seg_w[0])
+        px, py, pz = (float(x) for x in w_init)
         gx, gy, gz = px, py, pz
         vx = vy = vz = ax = ay = az = 0.0
         s = seg_s[0]
@@ -245,12 +292,21 @@ class Flight:
             ax += jx * dt
             ay += jy * dt
             az += jz * dt
-            # yaw: heading-follow weight rises smoothly with horizontal speed
-            sh = math.hypot(vx, vy)
-            x = min(sh / follow, 1.0)
-            wgt = x * x * (3 - 2 * x)
-            err = (math.atan2(vy, vx) - psi + math.pi) % (2 * math.pi) - math.pi
-            r_des = wgt * max(-rmax, min(rmax, ky * err)) + (1 - wgt) * seg_yr[si]
+            # yaw by the segment's mode; follow / offset: the heading weight rises smoothly
+            # with horizontal speed (a slow free turn when hovering)
+            mode = seg_mode[si]
+            if mode == spin:
+                r_des = max(-rmax, min(rmax, seg_yaw[si]))
+            elif mode == hold:
+                err = (seg_yaw[si] - psi + math.pi) % (2 * math.pi) - math.pi
+                r_des = max(-rmax, min(rmax, ky * err))
+            else:
+                sh = math.hypot(vx, vy)
+                x = min(sh / follow, 1.0)
+                wgt = x * x * (3 - 2 * x)
+                err = (math.atan2(vy, vx) + seg_yaw[si] - psi + math.pi) % (2 * math.pi) \
+                    - math.pi
+                r_des = wgt * max(-rmax, min(rmax, ky * err)) + (1 - wgt) * seg_yr[si]
             r_new = r + (r_des - r) * a_yaw
             psi += 0.5 * (r + r_new) * dt
             r = r_new

@@ -6,7 +6,7 @@ import mmengine
 import numpy as np
 import pytest
 
-from srcf_uav.recording import Recording, list_recordings
+from srcf_uav.recording import Recording, RecordingError, list_recordings
 from srcf_uav_converters import simulate
 from srcf_uav_converters import uav_converter as uc
 from srcf_uav_converters.clock_align import REFUSALS, WARNINGS, estimate_recording_offset
@@ -20,6 +20,13 @@ except ImportError:  # rootdir-style test collection (no package)
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM_CONFIG = str(ROOT / 'configs/simulator/uav_sim_small.py')
+
+
+def _sim_latency():
+    """The simulator's driver latencies, as the converter's ``sensor_latency_s``."""
+    from mmengine.config import Config
+    sim = Config.fromfile(SIM_CONFIG)
+    return dict(camera=sim.camera_latency_s, radar=sim.radar_latency_s)
 
 
 def _cfg(**kw):
@@ -48,7 +55,7 @@ def test_recovers_injected_offset_within_one_radar_frame(tmp_path, offset, seed,
     assert Recording(path).meta.clock_offset_s is None
     head = (Path(path) / 'flight_log.csv').read_text().splitlines()[:2]
     assert (head[0] == 'sep=;') == layout.endswith(';')
-    res = estimate_recording_offset(path, _cfg())
+    res = estimate_recording_offset(path, _cfg(sensor_latency_s=_sim_latency()))
     radar_period = 1.0 / Recording(path).meta.radar_hz
     assert res.metrics['motion_s'] >= 10.0           # the claim is for >= 10 s of motion
     assert res.ok, (res.status, res.reason)
@@ -198,7 +205,7 @@ def test_converter_meta_override_wins_and_null_is_estimated(tmp_path):
     assert clocks['null']['source'] == 'estimated'
     assert abs(clocks['null']['offset_s'] - 1.0) < 0.01
     assert summary['totals']['clock_offset'] == {'meta': 1, 'estimated': 1, 'assumed_zero': 0,
-                                                 'refused': {}, 'warnings': {}}
+                                                 'skipped': 0, 'refused': {}, 'warnings': {}}
     assert 'clock null: estimated +1.00' in format_summary(summary)
     errs = {'meta': [], 'null': []}
     infos = mmengine.load(str(out / 'uav_infos_train.pkl'))
@@ -222,7 +229,18 @@ def test_converter_refusal_falls_back_to_zero_and_is_counted(tmp_path):
     assert st['clock']['source'] == 'assumed_zero' and st['clock']['status'] == 'hovering'
     assert summary['totals']['clock_offset']['refused'] == {'hovering': 1}
     assert any('clock alignment refused (hovering' in w for w in summary['warnings'])
-    assert 'assumed_zero=1 (hovering=1)' in format_summary(summary)
+    assert 'assumed_zero=1, skipped=0 (hovering=1)' in format_summary(summary)
+    # on_failure='skip_recording': the recording is counted as bad, no sample kept
+    skip = _cfg(block_s=100.0, min_blocks_per_split=0,
+                **{'clock_align.on_failure': 'skip_recording'})
+    summary = uc.convert(tmp_path / 'src', tmp_path / 'out3', 'uav', skip, verbose=False)
+    st = summary['recordings'][0]
+    assert summary['totals']['bad_recording'] == 1 and st['kept'] == 0
+    assert 'field clock_offset_s' in st['error'] and 'hovering' in st['error']
+    assert summary['totals']['clock_offset']['skipped'] == 1
+    with pytest.raises(RecordingError, match='clock alignment refused'):
+        uc.convert(tmp_path / 'src', tmp_path / 'out4', 'uav', skip, strict=True,
+                   verbose=False)
     # disabled: no estimate, the old warning
     summary = uc.convert(tmp_path / 'src', tmp_path / 'out2', 'uav',
                          _cfg(block_s=100.0, min_blocks_per_split=0,
@@ -237,7 +255,8 @@ def test_converter_uses_the_estimate_on_a_simulated_recording(tmp_path):
     path = _simulate(tmp_path / 'rec', offset, seed=2)
     out = tmp_path / 'out'
     summary = uc.convert(tmp_path / 'rec', out, 'uav',
-                         _cfg(split_ratios=dict(train=1.0, val=0.0, test=0.0)), verbose=False)
+                         _cfg(split_ratios=dict(train=1.0, val=0.0, test=0.0),
+                              sensor_latency_s=_sim_latency()), verbose=False)
     clock = summary['recordings'][0]['clock']
     assert clock['source'] == 'estimated' and abs(clock['offset_s'] - offset) < 0.05
     truth = np.load(Path(path) / 'sim_truth.npz')
@@ -248,4 +267,18 @@ def test_converter_uses_the_estimate_on_a_simulated_recording(tmp_path):
         c = np.array(box[:3]) + [0, 0, box[5] / 2]
         errs.append(np.linalg.norm(c - truth['position'][i]))
     assert len(errs) > 20
-    assert np.median(errs) < 0.05 and max(errs) < 0.15
+    assert np.median(errs) < 0.05 and max(errs) < 0.15   # truth: at the capture times
+
+
+def test_unset_radar_latency_is_absorbed_by_the_estimate(tmp_path):
+    """Stamps = capture + latency: with the latencies unset the estimate is the offset of
+    the radar's stamps (offset - radar latency); set, the capture clock's offset."""
+    offset = 0.45
+    path = _simulate(tmp_path, offset, seed=1)
+    lat = _sim_latency()
+    assert lat['radar'] > 0.02
+    raw = estimate_recording_offset(path, _cfg())
+    comp = estimate_recording_offset(path, _cfg(sensor_latency_s=lat))
+    assert raw.ok and comp.ok
+    assert abs(comp.offset_s - offset) < 0.01
+    assert abs(raw.offset_s - (offset - lat['radar'])) < 0.01

@@ -247,3 +247,148 @@ def test_sensor_tone_curve_and_noise():
     assert np.array_equal(a, b) and a.std() > 1.0 and abs(a.mean() - 124) < 3
     c = srgb_to_linear(np.arange(256))
     assert np.allclose(linear_to_srgb(c) * 255, np.arange(256), atol=1e-6)
+
+
+# ----------------------------------------------------------------------------- camera v2
+def lum_ring(img, mask, ring_px=9):
+    """Mean luminance of the drone pixels and of a ring of surrounding pixels."""
+    lum = img.astype(float).mean(2)
+    ring = cv2.dilate(mask.astype(np.uint8), np.ones((ring_px, ring_px), np.uint8)).astype(
+        bool) & ~mask
+    return lum[mask].mean(), lum[ring].mean()
+
+
+def test_night_darker_than_dusk_darker_than_cloudy():
+    means = {}
+    for light in ('cloudy', 'dusk', 'night'):
+        for scene in ('playground', 'rooftop'):
+            img = model('mavic3e', light, scene=scene, noise=True).render(
+                static((0.5, 8.0, 0.8)), 0.0, np.random.default_rng(0))
+            means[light, scene] = img.mean()
+        assert means[light, 'playground'] > 0  # rendered
+    for scene in ('playground', 'rooftop'):
+        assert means['night', scene] < 0.5 * means['dusk', scene] < 0.5 * means['cloudy', scene]
+
+
+def test_exposure_cap_follows_the_sensor_frame_rate():
+    """A 10 fps dataset is every third frame of the Kinect's 30 fps stream: exposure capped at
+    1/30 s, not 1/10 s; the sensor's other modes (15 fps) cap at theirs; no 10 fps mode."""
+    night = CAMERA_CFG['lighting']['night']
+    ten = Exposure(night, dict(CAMERA_CFG, fps=10.0))
+    assert ten.exposure_s == pytest.approx(1 / 30)
+    assert Exposure(night, dict(CAMERA_CFG, fps=10.0, sensor_fps=15.0)).exposure_s == \
+        pytest.approx(1 / 15)
+    # under-exposed at night: signal of a white surface well below the daylight one
+    sunny = Exposure(CAMERA_CFG['lighting']['sunny'], dict(CAMERA_CFG, fps=10.0))
+    assert ten.refl_scale < 0.35 * sunny.refl_scale
+    with pytest.raises(ValueError, match='sensor_fps'):
+        Exposure(night, dict(CAMERA_CFG, sensor_fps=10.0))
+
+
+def _led_pixels(cam, state):
+    """Projected pixels (M, 2) of the drone's LEDs and which are front (M,)."""
+    dr = cam.drone_renderer
+    uv, _, ok = cam.project(state.position + dr._leds_body @ state.body_to_platform().T)
+    assert ok.all()
+    return uv, dr._led_front
+
+
+def _night_leds(t):
+    cam = model('m350rtk', 'night', size=(640, 360))
+    # nose east (+x, image right), seen from below: all four LEDs under the arms in view
+    st = DroneState(t, np.array([0.0, 6.0, 1.5]), np.zeros(3), 0.0)
+    img = cam.render(lambda _: st, t, np.random.default_rng(0))
+    uv, front = _led_pixels(cam, st)
+    # mean colour of a 5 x 5 window: the LED cores saturate, their glow keeps the colour
+    px = np.stack([img[int(round(v)) - 2:int(round(v)) + 3, int(round(u)) - 2:int(round(u)) + 3]
+                   .reshape(-1, 3).mean(0) for u, v in uv])
+    return cam, px, front
+
+
+def test_leds_front_red_rear_green():
+    cam, _, _ = _night_leds(0.0)
+    on = cam.drone_renderer.led_on
+    t = next(t for t in np.arange(0, 2, 0.05) if on(t).all())  # rear lit
+    _, px, front = _night_leds(float(t))
+    assert front.sum() == 2 and (~front).sum() == 2
+    assert np.all(px[front, 0] > 100) and np.all(px[front, 0] > px[front, 1] + 40)  # red
+    assert np.all(px[~front, 1] > 100) and np.all(px[~front, 1] > px[~front, 0] + 40)  # green
+
+
+def test_leds_blink():
+    """The rear (status) LEDs blink: frames where they are off; the front ones stay lit."""
+    cam, _, _ = _night_leds(0.0)
+    on = cam.drone_renderer.led_on
+    ts = np.arange(0, 2, 0.05)
+    t_on = next(t for t in ts if on(t).all())
+    t_off = next(t for t in ts if not on(t).all())
+    _, px_on, front = _night_leds(float(t_on))
+    _, px_off, _ = _night_leds(float(t_off))
+    assert np.all(px_off[~front, 1] < 0.3 * px_on[~front, 1])  # rear off
+    assert np.allclose(px_off[front], px_on[front], atol=3)  # front solid
+
+
+@pytest.mark.parametrize('pos', [(0.5, 8.0, 1.5),  # against the night sky
+                                 (0.5, 8.0, -0.8)])  # against the ground
+def test_night_body_not_brighter_than_surroundings(pos):
+    """Without its LEDs the drone at night is no brighter than what surrounds it (sensors.md:
+    at night the drone shows mainly its LEDs)."""
+    cfg = clean_cfg()
+    for key in ('default', 'm350rtk', 'mavic3e'):
+        cfg['drone'][key] = dict(cfg['drone'][key], led_radiance=0.0)
+    for drone in ('mavic3e', 'm350rtk'):
+        cam = CameraModel(FULL.scaled(640, 360), C2P, build_scene('playground', SCENES),
+                          'night', get_drone(drone), cfg)
+        img, mask = cam.render(static(pos), 0.0, np.random.default_rng(0), return_mask=True)
+        body, ring = lum_ring(img, mask)
+        assert mask.sum() > 20 and body <= ring + 1.0
+
+
+def _mover(kind, pos, size, yaw=0.0, ident=0):
+    from srcf_uav_converters.simulator.movers import MoverState
+    return MoverState(kind, np.asarray(pos, np.float64), np.zeros(3),
+                      np.asarray(size, np.float64), -10.0, yaw, ident)
+
+
+def test_movers_render_into_the_image():
+    """A bird (dark, wings beating: its outline changes) and a person (a box) change the
+    frame where they project; a nearer person hides the drone behind it."""
+    cam = model('mavic3e', 'sunny', size=(640, 360))
+    far = static((0.0, -50.0, 0.0))  # the drone out of view
+    base = cam.render(far, 0.0, np.random.default_rng(0)).astype(int)
+    bird = _mover('bird', (-2.0, 12.0, 2.0), (0.35, 0.65, 0.15))
+    person = _mover('person', (3.0, 12.0, -0.6), (0.3, 0.5, 1.75), yaw=0.3)
+    diffs = []
+    for t in (0.0, 0.05):
+        img = cam.render(far, t, np.random.default_rng(0), movers=[bird, person]).astype(int)
+        diffs.append(np.abs(img - base).sum(2) > 30)
+    for m in (bird, person):
+        u, v = np.round(cam.project(m.position[None])[0][0]).astype(int)
+        assert diffs[0][v - 2:v + 3, u - 2:u + 3].all()
+        lum = img[v - 1:v + 2, u - 1:u + 2].mean()
+        assert lum < base[v - 1:v + 2, u - 1:u + 2].mean()  # dark against sky / grass
+    assert (diffs[0] != diffs[1]).sum() > 3  # wing beat
+    # a person between the camera and the drone (on the same ray) hides it
+    near = _mover('person', (1.5, 6.0, -0.6), (0.3, 0.5, 1.75))
+    _, mask = cam.render(static((3.0, 12.0, -1.2)), 0.0, np.random.default_rng(0),
+                         return_mask=True)
+    _, hidden = cam.render(static((3.0, 12.0, -1.2)), 0.0, np.random.default_rng(0),
+                           return_mask=True, movers=[near])
+    assert mask.sum() > 15 and hidden.sum() < 0.3 * mask.sum()
+
+
+def test_building_occludes_the_drone():
+    """A wall between the camera and the drone hides it, wholly or in part."""
+    from srcf_uav_converters.simulator.scene import Building, Scene
+    wall = Scene('rooftop', -1.5, 0.5, (120, 118, 112),
+                 [Building((0.0, 10.0, -1.5, 5.0, 11.0, 5.0), (150, 140, 130), 0.6)])
+    cam = CameraModel(FULL.scaled(640, 360), C2P, wall, 'sunny', get_drone('m350rtk'),
+                      clean_cfg())
+    free = model('m350rtk', 'sunny', size=(640, 360))
+    for x, lo, hi in ((3.0, 0.0, 0.0),  # wholly behind the wall
+                      (0.0, 0.3, 0.7),  # half behind its edge
+                      (-3.0, 0.95, 1.0)):  # beside it
+        pos = (x, 15.0, 0.5)
+        n_free = mask_of(free, static(pos))[1].sum()
+        n = mask_of(cam, static(pos))[1].sum()
+        assert n_free > 50 and lo <= n / n_free <= hi, (x, n, n_free)

@@ -10,8 +10,9 @@ from mmengine import Config
 from srcf_uav.recording import transform_points
 from srcf_uav_converters.drones import get_drone
 from srcf_uav_converters.simulator import rig
-from srcf_uav_converters.simulator.radar import (LABEL_IDS, RadarModel, detection_prob, mean_snr_db,
-                                                 radar_constant_db, v_max_mps, wrap_doppler)
+from srcf_uav_converters.simulator.radar import (LABEL_IDS, RadarModel, detection_prob, max_range_m,
+                                                 mean_snr_db, radar_constant_db, v_max_mps,
+                                                 wrap_doppler)
 from srcf_uav_converters.simulator.scene import build_scene
 from srcf_uav_converters.simulator.state import DroneState
 
@@ -25,11 +26,15 @@ def cfg():
 
 
 def quiet(rc, **kw):
-    """Only the drone body: no noise, extras or clutter."""
+    """Only the drone body: no noise (nor bin quantisation), extras, scene or sidelobes."""
     out = dict(rc, noise=False, false_alarm_prob=0.0, body_points_max=1,
                body_rcs_spread_db=0.0, micro_doppler=dict(rc['micro_doppler'], enable=False),
                multipath=dict(ground=False, walls=False),
                clutter=dict(rc['clutter'], enable=False),
+               ground=dict(rc['ground'], enable=False),
+               building=dict(rc['building'], enable=False),
+               vegetation=dict(rc['vegetation'], enable=False),
+               sidelobes=dict(rc['sidelobes'], enable=False),
                leakage=dict(rc['leakage'], prob=0.0))
     out.update(kw)
     return out
@@ -171,7 +176,7 @@ def test_fov_and_format(cfg):
     pts, lab = m.sweep(state([5, 15, 3], (2, 1, 0)), rng, True)
     assert pts.dtype == np.float32 and pts.shape[1] == 6 and len(lab) == len(pts)
     r = np.linalg.norm(pts[:, :3], axis=1)
-    assert r.max() <= rc['max_range_m'] + 1.0
+    assert r.max() <= max_range_m(rc) + 1e-4  # the chirp's R_max (was max_range_m + 1)
     fa = pts[lab == LABEL_IDS['false_alarm']]
     az = np.degrees(np.arctan2(fa[:, 0], fa[:, 1]))
     assert len(fa) > 10 and np.abs(az).max() <= rc['fov_deg'][0] / 2

@@ -1,4 +1,5 @@
-"""Flights: envelope, C2 smoothness, FoV share, hover, attitude, rig extrinsics."""
+"""Flights: envelope, C2 smoothness, FoV share, hover, attitude, rig extrinsics; flights v2:
+speeds up to the paper's 15 m/s, yaw decoupled from the heading, hover segments."""
 from pathlib import Path
 
 import numpy as np
@@ -79,8 +80,11 @@ def test_hover_and_speed_range(cfg):
     assert sp.max() > 4.0             # and real flying
 
 
-def test_heading_follows_velocity(flights):
-    f = flights[0][0]
+def test_heading_follows_velocity(cfg):
+    """In the ``follow`` yaw mode (alone here) the nose points along the velocity."""
+    modes = dict(follow=1.0, offset=0.0, hold=0.0, spin=0.0)
+    f = Flight.sample(dict(cfg['flight'], yaw_modes=modes), np.random.default_rng(0), 30.0,
+                      1.7e9)
     st = f.states_at(np.linspace(f.t_start, f.t_end, 3000))
     sp = np.linalg.norm(st.velocity[:, :2], axis=1)
     fast = sp > 4.0
@@ -88,6 +92,51 @@ def test_heading_follows_velocity(flights):
     err = np.angle(np.exp(1j * (np.arctan2(st.velocity[fast, 1], st.velocity[fast, 0])
                                 - st.yaw[fast])))
     assert np.median(np.abs(err)) < np.radians(30)
+
+
+@pytest.fixture(scope='module')
+def many(cfg):
+    """12 default flights of 20 s (pitch alternating) sampled at 10 Hz."""
+    out = []
+    for s in range(12):
+        f = Flight.sample(cfg['flight'], np.random.default_rng(100 + s), 20.0, 0.0,
+                          camera_pitch_deg=30.0 * (s % 2))
+        out.append(f.states_at(np.arange(f.t_start, f.t_end, 0.1)))
+    return out
+
+
+def test_speeds_reach_the_paper_top(cfg, many):
+    """The paper's 0-15 m/s: some flights pass 12 m/s, none exceeds the cap."""
+    top = [np.linalg.norm(st.velocity, axis=1).max() for st in many]
+    assert max(top) <= cfg['flight']['speed_cap_mps'] + 1e-6
+    assert sum(t > 12.0 for t in top) >= 2, top
+    sp = np.concatenate([np.linalg.norm(st.velocity, axis=1) for st in many])
+    assert 2.0 < np.median(sp) < 8.0  # a spread, not all dashes nor all hovering
+
+
+def test_yaw_decoupled_from_heading(many):
+    """Sideways / backward flight and spins: yaw and heading differ by > 90 deg while moving
+    in several flights."""
+    n = 0
+    for st in many:
+        moving = np.linalg.norm(st.velocity[:, :2], axis=1) > 2.0
+        heading = np.arctan2(st.velocity[:, 1], st.velocity[:, 0])
+        diff = np.abs(np.angle(np.exp(1j * (st.yaw - heading))))[moving]
+        n += bool((diff > np.radians(90)).any())
+    assert n >= 3
+
+
+def test_hover_segments(cfg, many):
+    """Hover segments: runs of >= 1 s below 0.5 m/s inside the flights (not only the
+    start)."""
+    runs = 0
+    for st in many:
+        slow = np.linalg.norm(st.velocity, axis=1) < 0.5
+        slow[:int(3.0 / 0.1)] = False  # skip the start at rest
+        edges = np.diff(np.r_[0, slow.astype(int), 0])
+        lengths = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+        runs += int((lengths >= 10).sum())
+    assert runs >= 3
 
 
 def test_state_at_matches_states_at_and_bounds(flights):

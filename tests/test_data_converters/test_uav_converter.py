@@ -281,7 +281,8 @@ def test_key_grid_and_selection():
 
 @pytest.fixture(scope='module')
 def multi(tmp_path_factory):
-    """Four recordings (2 scenes x 2 drones x 2 lightings), three blocks each."""
+    """Four recordings (2 scenes x 2 drones x 2 lightings), three blocks each (block mode,
+    guard gap ``GUARD_S``)."""
     tmp = tmp_path_factory.mktemp('multi')
     conds = [('playground', 'sunny', 'mavic3e'), ('playground', 'night', 'm350rtk'),
              ('rooftop', 'dusk', 'mavic3e'), ('rooftop', 'cloudy', 'm350rtk')]
@@ -290,8 +291,18 @@ def multi(tmp_path_factory):
         truths.append(rf.make_recording(tmp / 'src', rf.FactorySpec(
             name=f'rec{i}', scene=sc, lighting=li, drone_model=dr, duration_s=6.0)))
     out = tmp / 'out'
-    summary = _convert(tmp / 'src', out, block_s=2.0)
+    summary = _convert(tmp / 'src', out, split_mode='block', block_s=2.0, split_guard_s=GUARD_S)
     return truths, out, summary, _all_samples(out)
+
+
+GUARD_S = 0.5
+
+
+def _window(x):
+    """A sample's data window (s): oldest history frame / radar sweep .. key / newest sweep."""
+    times = [x['timestamp']] + [f['CAM_FRONT']['timestamp'] for f in x['img_sweeps']] \
+        + [w['timestamp'] for w in x['radar']['sweeps']]
+    return min(times), max(times)
 
 
 def test_splits_disjoint_and_cover_conditions(multi):
@@ -309,7 +320,7 @@ def test_splits_disjoint_and_cover_conditions(multi):
     assert not any('has no sample' in w for w in summary['warnings'])
     # every time block of a recording belongs to exactly one split, and no sample's window
     # (history + radar) reaches a block of another split
-    cfg = _cfg(block_s=2.0)
+    cfg = _cfg(split_mode='block', block_s=2.0)
     for t in truths:
         span = (int(t.camera_ns[-1]) - int(t.camera_ns[0])) / 1e9
         n = max(1, round(span / cfg.block_s))
@@ -328,6 +339,16 @@ def test_splits_disjoint_and_cover_conditions(multi):
         st = next(r for r in summary['recordings'] if r['recording'] == t.spec.name)
         assert st['blocks'] == {'train': 1, 'val': 1, 'test': 1}
     assert summary['totals']['skipped']['split_guard'] > 0
+    assert summary['splits']['mode'] == 'block' and summary['splits']['guard_s'] == GUARD_S
+    assert summary['splits']['all_conditions_in_every_split']
+    # the guard gap: no sample's data lies within GUARD_S of a sample of another split
+    for t in truths:
+        wins = [(s, _window(x)) for s, d in data.items() for x in d['data_list']
+                if x['recording'] == t.spec.name]
+        for sa, (a0, a1) in wins:
+            for sb, (b0, b1) in wins:
+                if sa != sb:
+                    assert max(b0 - a1, a0 - b1) >= GUARD_S - 1e-6, (sa, sb, a0, a1, b0, b1)
     # summary per split/condition consistent with the infos
     for s, d in data.items():
         assert summary['per_split'][s]['samples'] == len(d['data_list'])
@@ -380,7 +401,8 @@ def test_outside_fov_configurable(tmp_path):
 def test_short_recording_still_reaches_every_split(tmp_path):
     """A recording shorter than one block is cut into one block per split by default."""
     rf.make_recording(tmp_path / 'src', rf.FactorySpec(duration_s=6.0))
-    _convert(tmp_path / 'src', tmp_path / 'out', block_s=100.0)
+    _convert(tmp_path / 'src', tmp_path / 'out', split_mode='block', block_s=100.0,
+             split_guard_s=0.0)
     d = _all_samples(tmp_path / 'out')
     assert all(len(d[s]['data_list']) > 0 for s in SPLITS)
 

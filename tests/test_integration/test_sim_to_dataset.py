@@ -34,9 +34,14 @@ def converted(tmp_path_factory):
     simulate.main(['--config', str(SIM_CONFIG), '--out-dir', str(tmp / 'recordings'),
                    '--seed', '3', '--num-recordings', '1', '--duration-s', '6',
                    '--cfg-options', f'image_size=({WIDTH},{HEIGHT})', 'camera_fps=10.0',
-                   "drone_list=['m350rtk']", 'radar.noise=False'])
+                   "drone_list=['m350rtk']", 'radar.noise=False',
+                   'hide_clock_offset=False'])   # the clock is tests/.../test_clock_align.py's
+    # the drivers' latencies of the simulator (stamp = capture + latency + jitter; the
+    # truth and the content are at the capture time) compensated by the converter
+    sim = Config.fromfile(str(SIM_CONFIG))
     cfg = load_config(options=dict(
-        show_progress=False, split_ratios=dict(train=1.0, val=0.0, test=0.0)))
+        show_progress=False, split_ratios=dict(train=1.0, val=0.0, test=0.0),
+        sensor_latency_s=dict(camera=sim.camera_latency_s, radar=sim.radar_latency_s)))
     uav_converter.convert(tmp / 'recordings', tmp, 'uav', cfg, verbose=False)
     rec = Recording(list_recordings(tmp / 'recordings')[0])
     truth = np.load(rec.root / 'sim_truth.npz')
@@ -48,6 +53,13 @@ def converted(tmp_path_factory):
 def _truth_at(truth, key_ns):
     i = int(np.flatnonzero(truth['camera_stamp_ns'] == key_ns)[0])
     return i, truth['position'][i], truth['velocity'][i], float(truth['yaw'][i])
+
+
+def _conv_dt(infos, sample, sweep):
+    """dt of a stacked sweep as the converter computes it (stamps less the latencies)."""
+    lat = infos['metainfo']['converter_cfg']['sensor_latency_s']
+    return ((sweep['timestamp_ns'] - sample['timestamp_ns']) / 1e9
+            - lat['radar'] + lat['camera'])
 
 
 def _dataset(tmp):
@@ -108,8 +120,10 @@ def test_radar_point_on_drone_lands_in_box(converted):
         if truth['radar_label_counts'][j, body] == 0:
             continue
         checked += 1
-        dt = newest['timestamp'] - s['timestamp']
-        sweep_pts = pts[np.abs(pts[:, 5] - dt) < 1e-4]
+        # the converter's dt: stamps less the configured latencies (the jitter remains)
+        sweep_pts = pts[np.abs(pts[:, 5] - _conv_dt(infos, s, newest)) < 1e-4]
+        # the true dt between the captures
+        dt = float(truth['radar_t'][j] - truth['t'][_truth_at(truth, s['timestamp_ns'])[0]])
         # where the drone was at that sweep (truth), in the platform frame
         drone_at_sweep = truth['radar_position'][j]
         x, y, z, l, w, h, yaw = inst['bbox_3d']
@@ -196,8 +210,7 @@ def test_doppler_carries_the_drone_velocity(converted):
             continue
         checked += 1
         pts = np.fromfile(tmp / s['radar']['points_path'], '<f4').reshape(-1, 6)
-        dt = newest['timestamp'] - s['timestamp']
-        pts = pts[np.abs(pts[:, 5] - dt) < 1e-4]
+        pts = pts[np.abs(pts[:, 5] - _conv_dt(infos, s, newest)) < 1e-4]
         los = pts[:, :3] - radar_origin
         los /= np.linalg.norm(los, axis=1, keepdims=True)
         expect = wrap_doppler(los @ truth['radar_velocity'][j], vmax)

@@ -51,4 +51,3 @@ def test_browse_dataset_on_our_dataset(tmp_path):
     _mim_run('browse_dataset', CPU_CONFIG, '--not-show', '--output-dir', str(out), '--task',
              'mono_det', '--cfg-options', f'train_dataloader.dataset.data_root={tmp_path}/data/')
     assert sorted(p.name for p in out.iterdir()) == ['0.jpg', '1.jpg']
-

@@ -6,7 +6,12 @@
 # (= 1); colours given as sRGB 0-255 are converted to linear albedo / radiance
 # (colour.py). Figures marked (estimate) have no direct source.
 camera = dict(
-    fps=30.0,  # the exposure is capped by the frame period 1 / fps
+    fps=30.0,  # the dataset's frame rate (simulate.py sets it from camera_fps)
+    # The sensor's own frame rate caps the exposure at 1 / sensor_fps (sensors.md: 33.3 ms at
+    # 30 fps): the Azure Kinect colour camera runs at 5, 15 or 30 fps, so a 10 fps dataset is
+    # every third frame of the 30 fps stream and keeps the 30 fps exposure cap.
+    sensor_fps=30.0,
+    sensor_fps_modes=(5.0, 15.0, 30.0),  # Azure Kinect DK colour frame rates
     # Auto exposure (exposure.py): t_exp * gain = reference_exposure_s / light_level, the
     # exposure capped at the frame period, then analog gain up to max_gain; what is left
     # under-exposes.
@@ -31,6 +36,13 @@ camera = dict(
         max_patch_pixels=1_500_000,
         patch_margin_px=3,
         mask_threshold=0.5,  # mask = opaque coverage above this at some instant of exposure
+        # DJI arm lights (Mavic 3E, M350 RTK): front LEDs solid red (they show the nose),
+        # rear status LEDs green, blinking slowly in normal GNSS flight (DJI manuals:
+        # "blinks green slowly"); the rate and duty cycle are (estimate)s. Blink rate 0 =
+        # solid; a blinking LED is lit over the first duty of each period.
+        leds=dict(front_color=(255, 30, 20), rear_color=(40, 255, 60),
+                  front_blink_hz=0.0, front_duty=1.0,
+                  rear_blink_hz=1.0, rear_duty=0.5),
         # shape as fractions of the model's length / width / height (DroneSpec), body frame
         # x forward, y left, z up, origin = body centre = the box centre
         default=dict(
@@ -61,6 +73,21 @@ camera = dict(
             landing_gear=True,
         ),
         mavic3e=dict(),
+    ),
+    # Movers (mover_render.py; their paths: movers.py and _base_/movers.py): birds as a
+    # body and two beating wings, people and vehicles as boxes. All (estimate)s.
+    movers=dict(
+        supersample=4,
+        max_patch_pixels=1_000_000,
+        patch_margin_px=2,
+        depth_threshold=0.5,  # coverage above which a mover's distance enters the depth
+        hull_sun_factor=0.35,  # as the drone's small convex parts
+        bird=dict(wing_beat_hz=5.0,  # pigeon / crow class flapping flight (estimate)
+                  flap_deg=45.0,  # wing-tip angle above / below the body plane (estimate)
+                  wing_root_frac=0.5,  # wing chord at the root / body length
+                  body_width_frac=0.2),  # body width / wingspan
+        colors=dict(bird=(50, 48, 46), person=(85, 80, 90), vehicle=(120, 122, 130),
+                    default=(100, 100, 100)),
     ),
     # LED glow (lens.py): core = optics PSF, bloom = wide veiling glare around bright
     # emitters (LEDs, stars, far lights)
@@ -146,7 +173,10 @@ camera = dict(
             cloud_cover=0.35, cloud_color=(240, 150, 110), cloud_shadow=(110, 80, 100),
             window_lit_frac=0.3, window_radiance=0.02, stars=False, far_lights=True),
         night=dict(
-            light_level=0.003, ambient=0.5, sun=0.0,
+            # ambient: a diffuse surface under a sky of radiance L shows albedo * L (calc):
+            # the night sky here is ~0.005-0.025 (zenith-horizon, linear), so a dark drone
+            # body is darker than the sky and only its LEDs stand out (sensors.md)
+            light_level=0.003, ambient=0.03, sun=0.0,
             sun_azimuth_deg=0.0, sun_elevation_deg=-30.0,
             sky_zenith=(8, 10, 22), sky_horizon=(40, 35, 45),  # city glow at the horizon
             sun_glow=(0, 0, 0), sun_glow_strength=0.0, sun_glow_width_deg=30.0,

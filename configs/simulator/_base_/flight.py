@@ -8,27 +8,44 @@ flight = dict(
     min_height_above_ground_m=1.0,
     ground_z=-1.5,                # platform-frame ground height (scenes' ground_z)
     speed_cap_mps=15.0,
-    speed_min_mps=1.0,            # cruise speed of a move segment ~ U(min, cap)
-    accel_max_mps2=4.0,
-    brake_decel_mps2=3.5,         # approach speed <= sqrt(2 a d)
+    speed_min_mps=2.0,            # cruise speed of a move segment ~ U(min, cap)
+    # (estimate) a 30-35 deg tilt (DJI sport mode) gives g tan(tilt) ~ 6-7 m/s^2
+    accel_max_mps2=6.0,
+    brake_decel_mps2=5.0,         # approach speed <= sqrt(2 a d)
     jerk_max_mps3=30.0,
     # tracking controller: target lag -> position gain -> velocity lag -> acceleration lag
     target_tau_s=0.5,
     pos_gain_per_s=1.2,
     speed_tau_s=0.8,
-    vel_tau_s=0.5,
+    vel_tau_s=0.35,
     acc_tau_s=0.15,
     integration_hz=100.0,
     time_pad_s=2.0,               # flight truth beyond the recording (log lead, exposure)
-    # segments: hover with probability hover_prob, else fly to a new waypoint
-    hover_prob=0.2,
-    segment_s=(2.0, 5.0),
+    # segments: hover with probability hover_prob, dash with dash_prob (the farthest
+    # waypoint of a batch at dash_speed_mps: passes near the paper's 15 m/s top), else
+    # cruise to a new waypoint; all (estimate)
+    hover_prob=0.15,
     hover_s=(1.5, 4.0),
-    # yaw: follows the velocity (with lag) when moving, free slow turn when hovering
+    dash_prob=0.3,
+    dash_speed_mps=(12.0, 15.0),  # capped at speed_cap_mps
+    # dash waypoints within this horizontal range (sensors.md: the Mavic class's radar Pd
+    # falls past ~25 m)
+    dash_max_range_m=25.0,
+    # a move lasts its estimated travel time times U(move_time_frac) (< 1: turns into
+    # the next leg before the waypoint), clipped to segment_s
+    move_time_frac=(0.5, 1.0),
+    segment_s=(1.5, 8.0),
+    # yaw, decoupled from the heading per segment; mode weights (estimate): follow the
+    # velocity heading (with lag; free slow turn when hovering), offset = heading plus one
+    # of yaw_offsets_deg (sideways, backward), hold a random fixed yaw, spin at
+    # +-spin_rate_dps (paper: yaw -180..180 deg)
+    yaw_modes=dict(follow=0.45, offset=0.25, hold=0.15, spin=0.15),
+    yaw_offsets_deg=(90.0, -90.0, 180.0),
+    spin_rate_dps=(30.0, 90.0),
     yaw_follow_speed_mps=1.5,     # full heading-follow above this speed
     yaw_gain_per_s=1.2,
     yaw_tau_s=0.4,
-    yaw_rate_max_dps=90.0,
+    yaw_rate_max_dps=120.0,       # (estimate) DJI's max yaw rate is 200 deg/s
     hover_yaw_rate_dps=(-40.0, 40.0),
     # attitude: thrust tilts with acceleration plus linear drag
     gravity_mps2=9.80665,

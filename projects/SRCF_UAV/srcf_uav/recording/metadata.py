@@ -146,7 +146,12 @@ class Calibration:
 
 
 def _finite_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if not isinstance(v, (int, float)) or isinstance(v, bool):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:      # a JSON integer beyond float range (e.g. 1e400 written out)
+        return False
 
 
 def _typed(d: dict, name: str, kind, path, prefix: str = ''):
@@ -171,7 +176,7 @@ def _rigid(d: dict, name: str, path) -> np.ndarray:
         raise RecordingError(path, name, 'missing')
     try:
         m = np.asarray(d[name], dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):   # overflow: an integer beyond float range
         raise RecordingError(path, name, 'not a numeric 4x4 matrix') from None
     if m.shape != (4, 4) or not np.all(np.isfinite(m)):
         raise RecordingError(path, name, f'expected a finite 4x4 matrix, got shape {m.shape}')

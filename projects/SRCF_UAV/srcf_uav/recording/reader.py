@@ -13,6 +13,10 @@ from .errors import RecordingError
 from .metadata import Calibration, RecordingMeta
 
 _STAMP_RE = re.compile(r'^(\d+)$')
+# largest image (pixels) read_jpeg decodes: a corrupt header can claim up to 65535 x 65535
+# (12 GiB as RGB); PIL's own bomb check may be off (nuscenes-devkit, imported with mmdet3d,
+# sets Image.MAX_IMAGE_PIXELS to 1.6e11). 2**27 is 32x a 12 MP (Azure Kinect 4096x3072) frame.
+MAX_JPEG_PIXELS = 1 << 27
 
 
 def load_json(path: Path):
@@ -20,8 +24,11 @@ def load_json(path: Path):
         raise RecordingError(path, '<file>', 'missing')
     try:
         return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise RecordingError(path, '<file>', f'malformed JSON: {e}') from None
+    # ValueError beyond JSONDecodeError: an integer literal over Python's digit limit;
+    # RecursionError: nesting deeper than the parser's stack
+    except (ValueError, UnicodeDecodeError, RecursionError) as e:
+        raise RecordingError(path, '<file>', f'malformed JSON: {type(e).__name__}: '
+                                             f'{str(e)[:200]}') from None
 
 
 # ----------------------------------------------------------------------------- reader
@@ -133,7 +140,8 @@ def check_jpeg(path, sample: Optional[str] = None, size: Optional[Tuple[int, int
         with Image.open(path) as im:
             got = im.size
             im.verify()
-    except (UnidentifiedImageError, OSError, SyntaxError) as e:
+    except (UnidentifiedImageError, OSError, SyntaxError,
+            Image.DecompressionBombError) as e:   # the bomb: PIL's pixel limit
         raise RecordingError(path, '<file>', f'corrupt JPEG: {e}', sample) from None
     if size is not None and tuple(got) != tuple(size):
         raise RecordingError(path, '<file>', f'image is {got[0]}x{got[1]}, the calibration '
@@ -149,9 +157,14 @@ def read_jpeg(path, sample: Optional[str] = None) -> np.ndarray:
         raise RecordingError(path, '<file>', 'image missing', sample)
     try:
         with Image.open(path) as im:
+            if im.size[0] * im.size[1] > MAX_JPEG_PIXELS:
+                raise RecordingError(path, '<file>', f'corrupt JPEG: header claims '
+                                     f'{im.size[0]}x{im.size[1]} pixels (over '
+                                     f'MAX_JPEG_PIXELS {MAX_JPEG_PIXELS})', sample)
             im.load()
             return np.asarray(im.convert('RGB'))
-    except (UnidentifiedImageError, OSError, SyntaxError) as e:
+    except (UnidentifiedImageError, OSError, SyntaxError,
+            Image.DecompressionBombError) as e:   # the bomb: PIL's pixel limit
         raise RecordingError(path, '<file>', f'corrupt JPEG: {e}', sample) from None
 
 
