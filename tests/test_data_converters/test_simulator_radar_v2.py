@@ -188,8 +188,8 @@ def test_rooftop_has_more_building_returns(cfg):
             _, lab = sweeps(model(cfg, rc, scene=scene), state([3.0, 14.0, 2.0], (1, 2, 0)), 20)
             n[scene] = (lab == LABEL_IDS['building']).sum()
         assert n['rooftop'] >= n['playground']
-        if not removal:
-            assert n['rooftop'] > 20 * 20 and n['playground'] == 0
+        if not removal:   # the playground's mast and scoreboard against the roof's walls
+            assert n['rooftop'] > 20 * 20 and n['rooftop'] > 10 * n['playground']
 
 
 def test_sidelobes_of_strong_returns(cfg):

@@ -7,6 +7,12 @@ scenes = dict(
         buildings=[
             dict(box=(-80.0, 120.0, -1.5, 80.0, 130.0, 6.0), color=(70, 95, 60),
                  reflectivity=0.15),  # tree line far behind the flight area
+            # in the flight area, so that drones pass partly behind scene structure: a
+            # floodlight mast and a scoreboard on legs (positions, sizes: estimate)
+            dict(box=(2.5, 16.0, -1.5, 2.8, 16.3, 9.0), color=(150, 150, 150),
+                 reflectivity=0.3),
+            dict(box=(-9.0, 24.0, 1.0, -5.0, 24.3, 3.5), color=(40, 60, 90),
+                 reflectivity=0.3),
         ],
         # static scatterers: goal posts, light poles (x, y, z, rcs dBsm)
         clutter_points=[(-12.0, 30.0, 0.0, 5.0), (14.0, 42.0, 1.0, 3.0),
@@ -35,6 +41,12 @@ scenes = dict(
                  reflectivity=0.6, radar_sigma0_db=3.0),
             dict(box=(-45.0, -5.0, -25.0, -22.0, 20.0, 9.0), color=(150, 155, 150),
                  reflectivity=0.6, radar_sigma0_db=3.0),
+            # on the roof, in the flight area (partial occlusion of low passes): a stairwell
+            # housing and an antenna mast (positions, sizes: estimate)
+            dict(box=(-6.0, 12.0, -1.5, -4.0, 14.0, 0.5), color=(135, 130, 125),
+                 reflectivity=0.5),
+            dict(box=(5.0, 20.0, -1.5, 5.25, 20.25, 7.0), color=(110, 110, 115),
+                 reflectivity=0.4),
         ],
         clutter_points=[(-6.0, 4.0, -0.5, 0.0), (8.0, 12.0, 0.5, 2.0),
                         (-15.0, 25.0, 1.5, 6.0), (20.0, 30.0, 2.0, 4.0)],
