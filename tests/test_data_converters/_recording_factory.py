@@ -216,3 +216,15 @@ def key_stamps(truth: Truth, key_hz: float = 5.0) -> np.ndarray:
     """The camera stamps on the key grid (the factory's frames start on a grid point)."""
     step = int(round(truth.spec.camera_fps / key_hz))
     return truth.camera_ns[::step]
+
+
+def set_csv_cell(path, line: int, column: str, value: str, sep: str = ','):
+    """Overwrite one cell of a CSV file: 0-based ``line`` (0 = the header), ``column`` by
+    its header name."""
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    j = lines[0].split(sep).index(column)
+    row = lines[line].split(sep)
+    row[j] = value
+    lines[line] = sep.join(row)
+    path.write_text('\n'.join(lines) + '\n')

@@ -271,13 +271,7 @@ def test_one_bad_log_row_keeps_the_recording(tmp_path):
     """An unparseable datetime(utc) cell in one Airdata row: that row is dropped and
     counted as a log issue; the recording and its samples are kept. --strict raises."""
     truth = _make(tmp_path)
-    log_csv = truth.root / 'flight_log.csv'
-    lines = log_csv.read_text().splitlines()
-    j = lines[0].split(',').index('datetime(utc)')
-    row = lines[10].split(',')
-    row[j] = 'not a time'
-    lines[10] = ','.join(row)
-    log_csv.write_text('\n'.join(lines) + '\n')
+    rf.set_csv_cell(truth.root / 'flight_log.csv', 10, 'datetime(utc)', 'not a time')
     summary = _run(tmp_path)
     st = _rec(summary)
     assert st['error'] is None and summary['totals']['bad_recording'] == 0

@@ -2,6 +2,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _recording_factory import set_csv_cell
 
 from srcf_uav.recording import RecordingError
 from srcf_uav_converters.dji_log_layouts import FlightLog, airdata_columns, parse_header
@@ -74,13 +75,7 @@ def test_unknown_unit_and_layout(tmp_path):
 def test_bad_number_names_row_and_column(tmp_path):
     p = tmp_path / 'log.csv'
     write_airdata_csv(p, _log(5))
-    lines = p.read_text().splitlines()
-    cols = lines[0].split(',')
-    j = cols.index('latitude')
-    row = lines[3].split(',')
-    row[j] = 'abc'
-    lines[3] = ','.join(row)
-    p.write_text('\n'.join(lines) + '\n')
+    set_csv_cell(p, 3, 'latitude', 'abc')
     with pytest.raises(RecordingError, match=r'field latitude: row 4'):
         read_flight_log(p, strict=True)
     # not strict: that row is dropped and counted, the other four are kept
@@ -95,12 +90,7 @@ def test_bad_datetime_row_is_dropped_not_the_recording(tmp_path):
     p = tmp_path / 'log.csv'
     write_airdata_csv(p, _log(6))
     good = read_flight_log(p, strict=True)
-    lines = p.read_text().splitlines()
-    j = lines[0].split(',').index('datetime(utc)')
-    row = lines[3].split(',')
-    row[j] = '2024-06-01 07:00:xx'
-    lines[3] = ','.join(row)
-    p.write_text('\n'.join(lines) + '\n')
+    set_csv_cell(p, 3, 'datetime(utc)', '2024-06-01 07:00:xx')
     with pytest.raises(RecordingError, match=r'field datetime\(utc\): row 4: cannot parse'):
         read_flight_log(p, strict=True)
     log = read_flight_log(p)

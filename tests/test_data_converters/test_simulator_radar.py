@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _radar_factory import only_drone, radar_model
 from mmengine import Config
 
 from srcf_uav.recording import transform_points
@@ -27,22 +28,11 @@ def cfg():
 
 def quiet(rc, **kw):
     """Only the drone body: no noise (nor bin quantisation), extras, scene or sidelobes."""
-    out = dict(rc, noise=False, false_alarm_prob=0.0, body_points_max=1,
-               body_rcs_spread_db=0.0, micro_doppler=dict(rc['micro_doppler'], enable=False),
-               multipath=dict(ground=False, walls=False),
-               clutter=dict(rc['clutter'], enable=False),
-               ground=dict(rc['ground'], enable=False),
-               building=dict(rc['building'], enable=False),
-               vegetation=dict(rc['vegetation'], enable=False),
-               sidelobes=dict(rc['sidelobes'], enable=False),
-               leakage=dict(rc['leakage'], prob=0.0))
-    out.update(kw)
-    return out
+    return only_drone(rc, noise=False, **kw)
 
 
 def model(cfg, rc, scene='playground', drone='mavic3e'):
-    return RadarModel(rc, rig.radar2platform(cfg['rig']), build_scene(scene, cfg['scenes']),
-                      get_drone(drone))
+    return radar_model(cfg, rc, scene, drone)
 
 
 def state(pos, vel=(0.0, 0.0, 0.0), yaw=0.0):

@@ -5,16 +5,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _radar_factory import only_drone, radar_model
 from mmengine import Config
 
-from srcf_uav_converters.drones import get_drone
 from srcf_uav_converters.simulator import rig
 from srcf_uav_converters.simulator.movers import MoverState
-from srcf_uav_converters.simulator.radar import LABEL_IDS, RadarModel
+from srcf_uav_converters.simulator.radar import LABEL_IDS
 from srcf_uav_converters.simulator.radar_measurement import (Measurement, chirp_max_range_m,
                                                              doppler_res_mps, gain_pattern_db,
                                                              max_range_m, v_max_mps, wrap_doppler)
-from srcf_uav_converters.simulator.scene import build_scene
 from srcf_uav_converters.simulator.state import DroneState
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -26,24 +25,8 @@ def cfg():
     return Config.fromfile(str(ROOT / 'configs/simulator/uav_sim_small.py')).to_dict()
 
 
-def only_drone(rc, **kw):
-    """The drone body alone (no scene, extras or sidelobes); noise and bins stay on."""
-    out = dict(rc, false_alarm_prob=0.0, body_points_max=1, body_rcs_spread_db=0.0,
-               micro_doppler=dict(rc['micro_doppler'], enable=False),
-               multipath=dict(ground=False, walls=False),
-               clutter=dict(rc['clutter'], enable=False),
-               ground=dict(rc['ground'], enable=False),
-               building=dict(rc['building'], enable=False),
-               vegetation=dict(rc['vegetation'], enable=False),
-               sidelobes=dict(rc['sidelobes'], enable=False),
-               leakage=dict(rc['leakage'], prob=0.0))
-    out.update(kw)
-    return out
-
-
 def model(cfg, rc, scene='playground', drone='m350rtk'):
-    return RadarModel(rc, rig.radar2platform(cfg['rig']), build_scene(scene, cfg['scenes']),
-                      get_drone(drone))
+    return radar_model(cfg, rc, scene, drone)
 
 
 def state(pos, vel=(0.0, 0.0, 0.0)):

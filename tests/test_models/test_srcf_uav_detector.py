@@ -153,13 +153,5 @@ def test_overfit_four_samples():
     inputs, samples = make_batch(seed=1, num_samples=4, empty_radar=(3,), h=48, w=128)
     hist = _train(model, inputs, samples, steps=300, lr=1e-3, decay_at=0.7)
     assert min(hist[-10:]) < hist[0] / 10, (hist[0], hist[-10:])
-    model.eval()
-    with torch.no_grad():
-        out = model.predict(inputs, samples)
-    errs = []
-    for o, s in zip(out, samples):
-        p = o.pred_instances_3d
-        assert len(p.scores_3d) > 0
-        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
-        errs.append(float((p.bboxes_3d.gravity_center[0] - gt).norm()))
+    errs = _top_box_errors(model, inputs, samples)
     assert max(errs) < 0.5, errs
