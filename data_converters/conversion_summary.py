@@ -149,7 +149,8 @@ def format_summary(summary: dict) -> str:
                          f"{mt.get('n_sweeps', 0)} sweeps, Doppler agreement "
                          f"{'n/a' if da is None else f'{da:.2f}'})")
         else:
-            lines.append(f"clock {st['recording']}: assumed 0 s ({c['status']})")
+            what = 'skipped' if c['source'] == 'refused' else 'assumed 0 s'
+            lines.append(f"clock {st['recording']}: {what} ({c['status']})")
     co = summary['totals'].get('clock_offset')
     if co:
         lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "

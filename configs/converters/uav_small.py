@@ -11,5 +11,8 @@ sensor_latency_s = dict(camera=0.06, radar=0.04)
 # the main job's 8-12 s recordings: the clock alignment's motion / association minimums
 # lowered from 5 s (measured on the main job's 48 recordings, seeds 0 / 1000 / 2000: 40
 # estimated within 0.025 s of the true 0.25 s, 8 refused and counted; 21 / 27 with 5 s)
-# a benchmark keeps no sample whose labels are shifted by an unknown clock offset
-clock_align = dict(min_motion_s=2.0, min_associated_s=2.0, on_failure='skip_recording')
+# a benchmark keeps no sample whose labels are shifted by an unknown clock offset; the
+# Doppler check's tolerance above the v2 radar's Doppler bin (0.43 m/s) plus its noise (a
+# 0.5 m/s tolerance refused 3 of 48 recordings whose offsets were right within 0.003 s)
+clock_align = dict(min_motion_s=2.0, min_associated_s=1.0, doppler_tol_mps=0.75,
+                   on_failure='skip_recording')
