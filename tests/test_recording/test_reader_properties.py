@@ -177,14 +177,20 @@ def test_meta_mutated_fields(data):
     _meta_from(_mutate(data, META))
 
 
-def _meta_from(d):
-    path = Path('/rec/meta.json')
+def _parsed_or_named(parse, d, name: str, fields, check):
+    """``parse(d, path)`` either returns a value that passes ``check`` or raises a
+    RecordingError naming ``path`` and one of ``fields``."""
+    path = Path('/rec') / name
     try:
-        m = RecordingMeta.from_dict(d, path)
+        value = parse(d, path)
     except RecordingError as e:
-        _named(e, path, META_FIELDS)
+        _named(e, path, fields)
         return
-    _check_meta(m)
+    check(value)
+
+
+def _meta_from(d):
+    _parsed_or_named(RecordingMeta.from_dict, d, 'meta.json', META_FIELDS, _check_meta)
 
 
 # ----------------------------------------------------------------------------- calib.json
@@ -207,13 +213,7 @@ def test_calib_non_rigid_matrix(which, m):
 
 
 def _calib_from(d):
-    path = Path('/rec/calib.json')
-    try:
-        c = Calibration.from_dict(d, path)
-    except RecordingError as e:
-        _named(e, path, CALIB_FIELDS)
-        return
-    _check_calib(c)
+    _parsed_or_named(Calibration.from_dict, d, 'calib.json', CALIB_FIELDS, _check_calib)
 
 
 # ----------------------------------------------------------------------------- JSON files
