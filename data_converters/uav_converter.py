@@ -157,6 +157,15 @@ class RecordingConverter:
         self._image_ok: Dict[int, Optional[RecordingError]] = {}
         self.loaded: Optional[bool] = None   # None: load() not tried yet
 
+    def _bad_recording(self, err: RecordingError) -> None:
+        """Count the whole recording as ``bad_recording`` with ``err`` (or raise it under
+        ``strict``)."""
+        if self.strict and RECORDING_REASON in self.strict_reasons:
+            raise err
+        self.stats['error'] = str(err)
+        self.stats['error_path'] = err.path
+        self.stats['error_field'] = err.field
+
     # ---------------------------------------------------------------- loading
     def load(self) -> bool:
         """Read meta, calib, log and listings. False (and ``stats['error']``) on a bad
@@ -174,11 +183,7 @@ class RecordingConverter:
             c = rec.calib
             self.frame = PlatformFrame(c.origin_lat, c.origin_lon, c.origin_alt)
         except RecordingError as e:
-            if self.strict and RECORDING_REASON in self.strict_reasons:
-                raise
-            self.stats['error'] = str(e)
-            self.stats['error_path'] = e.path
-            self.stats['error_field'] = e.field
+            self._bad_recording(e)
             self.loaded = False
             return False
         self.rec = rec
@@ -327,10 +332,7 @@ class RecordingConverter:
             self.stats['clock'] = dict(res.as_dict(), source='refused', offset_s=None)
             err = RecordingError(meta_path, 'clock_offset_s', f'{refused}; recording skipped '
                                                               '(clock_align.on_failure)')
-            if self.strict and RECORDING_REASON in self.strict_reasons:
-                raise err
-            self.stats['error'], self.stats['error_path'] = str(err), err.path
-            self.stats['error_field'] = err.field
+            self._bad_recording(err)
             return None
         self.stats['clock'] = dict(res.as_dict(), source='assumed_zero', offset_s=0.0)
         self.stats['warnings'].append(

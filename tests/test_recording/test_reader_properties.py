@@ -157,8 +157,9 @@ def test_radar_sweep_bytes(pts, cut, junk):
             got = read_radar_file(p, SAMPLE)
         except RecordingError as e:
             _named(e, p, set(RADAR_FIELDS) | {'<file>'}, SAMPLE)
-            finite = np.isfinite(np.frombuffer(raw[:len(raw) // 24 * 24], '<f4')).all()
-            assert len(raw) % (4 * RADAR_DIM) or not finite    # rejected only when bad
+            row = 4 * RADAR_DIM
+            finite = np.isfinite(np.frombuffer(raw[:len(raw) // row * row], '<f4')).all()
+            assert len(raw) % row or not finite    # rejected only when bad
             return
     assert got.dtype == np.float32 and got.shape == (len(raw) // (4 * RADAR_DIM), RADAR_DIM)
     assert np.isfinite(got).all() and got.tobytes() == raw
