@@ -62,15 +62,17 @@ def summarize(stats: List[dict], by_split: Dict[str, list], elapsed: float, cfg)
                                        for st in stats if st.get('split') is not None}}
     if split_info['mode'] == 'block':
         split_info['guard_s'] = float(cfg.get('split_guard_s', 0.0))
-    # refused estimates: assumed 0 s, or (on_failure='skip_recording') the recording skipped
-    clock = {'meta': 0, 'estimated': 0, 'assumed_zero': 0, 'skipped': 0, 'refused': {},
+    # refused estimates: assumed 0 s, the same drone's median (on_failure='drone_median'),
+    # or (on_failure='skip_recording', or no median) the recording skipped
+    clock = {'meta': 0, 'estimated': 0, 'drone_median': 0, 'assumed_zero': 0, 'skipped': 0,
+             'refused': {},
              'warnings': {}}
     for st in stats:
         c = st.get('clock')
         if c is None or (st['error'] is not None and c['source'] != 'refused'):
             continue
         clock['skipped' if c['source'] == 'refused' else c['source']] += 1
-        if c['source'] in ('assumed_zero', 'refused'):
+        if c['source'] in ('assumed_zero', 'refused', 'drone_median'):
             clock['refused'][c['status']] = clock['refused'].get(c['status'], 0) + 1
         elif c['source'] == 'estimated':
             for w in c.get('warnings', []):
@@ -148,13 +150,17 @@ def format_summary(summary: dict) -> str:
                          f"{c['confidence']:.2f}, {mt.get('n_associated', 0)}/"
                          f"{mt.get('n_sweeps', 0)} sweeps, Doppler agreement "
                          f"{'n/a' if da is None else f'{da:.2f}'})")
+        elif c['source'] == 'drone_median':
+            lines.append(f"clock {st['recording']}: drone median {c['offset_s']:+.4f} s "
+                         f"(refused: {c['status']})")
         else:
             what = 'skipped' if c['source'] == 'refused' else 'assumed 0 s'
             lines.append(f"clock {st['recording']}: {what} ({c['status']})")
     co = summary['totals'].get('clock_offset')
     if co:
         lines.append(f"clock offsets: meta={co['meta']}, estimated={co['estimated']}, "
-                     f"assumed_zero={co['assumed_zero']}, skipped={co['skipped']}" + (
+                     f"drone_median={co['drone_median']}, assumed_zero={co['assumed_zero']}, "
+                     f"skipped={co['skipped']}" + (
                          ' (' + ', '.join(f'{k}={v}' for k, v in sorted(co['refused'].items()))
                          + ')' if co['refused'] else '')
                      + ('; estimates with warnings: ' + ', '.join(

@@ -113,6 +113,45 @@ def assign_recordings(recordings: Sequence[Tuple[str, tuple, Optional[str]]],
 
 
 # ============================================================================ per recording
+# clock_align.on_failure: what a refused clock-offset estimate leads to
+CLOCK_ON_FAILURE = ('assume_zero', 'skip_recording', 'drone_median')
+_UNRESOLVED = object()     # RecordingConverter's clock offset before resolve_clock()
+
+
+def clock_on_failure(cfg) -> str:
+    """The converter config's ``clock_align.on_failure`` (checked)."""
+    on_failure = (cfg.get('clock_align') or {}).get('on_failure', 'assume_zero')
+    if on_failure not in CLOCK_ON_FAILURE:
+        raise ValueError(f'converter config clock_align.on_failure: {on_failure!r} not in '
+                         f'{CLOCK_ON_FAILURE}')
+    return on_failure
+
+
+def drone_medians(convs: Sequence['RecordingConverter'], min_estimates: int,
+                  max_spread_s: float) -> Dict[str, Tuple[Optional[float], str]]:
+    """Per ``drone_model``: the median of the accepted clock-offset estimates of ``convs``
+    and how it was formed, or None and why not (fewer than ``min_estimates`` estimates, or
+    their median absolute deviation above ``max_spread_s``: not one clock)."""
+    est: Dict[str, List[float]] = {}
+    for c in convs:
+        clock = c.stats.get('clock') or {}
+        if clock.get('source') == 'estimated':
+            est.setdefault(c.stats['drone_model'], []).append(float(clock['offset_s']))
+    out = {}
+    for drone, offs in est.items():
+        med = float(np.median(offs))
+        mad = float(np.median(np.abs(np.asarray(offs) - med)))
+        if len(offs) < min_estimates:
+            out[drone] = (None, f'{len(offs)} accepted estimate(s) of {drone} < {min_estimates}')
+        elif mad > max_spread_s:
+            out[drone] = (None, f'the {len(offs)} estimates of {drone} spread {mad:.4f} s '
+                                f'(median absolute deviation) > {max_spread_s} s')
+        else:
+            out[drone] = (med, f'median of {len(offs)} accepted estimates of {drone}, '
+                               f'median absolute deviation {mad:.4f} s')
+    return out
+
+
 @dataclass
 class Skip:
     """One skipped candidate: ``reason`` (see ``REASONS``), the ``path`` and ``field`` at
@@ -156,6 +195,8 @@ class RecordingConverter:
         self._radar_cache: 'OrderedDict[int, np.ndarray]' = OrderedDict()
         self._image_ok: Dict[int, Optional[RecordingError]] = {}
         self.loaded: Optional[bool] = None   # None: load() not tried yet
+        self._resolved_offset = _UNRESOLVED  # resolve_clock()
+        self._refused_reason: Optional[str] = None
 
     def _bad_recording(self, err: RecordingError) -> None:
         """Count the whole recording as ``bad_recording`` with ``err`` (or raise it under
@@ -302,9 +343,11 @@ class RecordingConverter:
         """meta.json's ``clock_offset_s`` when set (it wins); else the estimate of
         :mod:`clock_align` when ``clock_align.enabled``; else (or when that refuses) 0 s
         with a warning, or None (the recording skipped, counted as ``bad_recording``) when
-        ``clock_align.on_failure='skip_recording'``. Records ``stats['clock']``: ``source``
-        (meta | estimated | assumed_zero | refused), ``offset_s`` and the estimator's
-        result."""
+        ``clock_align.on_failure='skip_recording'``, or the same drone's median
+        (:meth:`apply_drone_median`, set before :meth:`run`) when
+        ``on_failure='drone_median'``. Records ``stats['clock']``: ``source``
+        (meta | estimated | drone_median | assumed_zero | refused), ``offset_s`` and the
+        estimator's result."""
         meta_path = self.path / Recording.META
         off = self.rec.meta.clock_offset_s
         if off is not None:
@@ -327,7 +370,13 @@ class RecordingConverter:
             return float(res.offset_s)
         refused = (f'clock_offset_s is null and clock alignment refused ({res.status}: '
                    f'{res.reason})')
-        if ca.get('on_failure', 'assume_zero') == 'skip_recording':
+        on_failure = clock_on_failure(self.cfg)
+        if on_failure == 'drone_median':
+            # decided by convert() over all recordings (apply_drone_median)
+            self.stats['clock'] = dict(res.as_dict(), source='refused', offset_s=None)
+            self._refused_reason = refused
+            return None
+        if on_failure == 'skip_recording':
             # a counted bad recording rather than labels shifted by the unknown offset
             self.stats['clock'] = dict(res.as_dict(), source='refused', offset_s=None)
             err = RecordingError(meta_path, 'clock_offset_s', f'{refused}; recording skipped '
@@ -338,6 +387,31 @@ class RecordingConverter:
         self.stats['warnings'].append(
             f'{meta_path}: {refused}; assuming 0 s (drone log clock = sensor clock)')
         return 0.0
+
+    def resolve_clock(self) -> Optional[float]:
+        """The clock offset (s) of a loaded recording (:meth:`_clock_offset`), computed once;
+        None while it is refused (or the recording has no key candidates)."""
+        if self._resolved_offset is _UNRESOLVED and self.loaded and len(self.grid):
+            self._resolved_offset = self._clock_offset(
+                reference_ns(self.cam), *grid_axes(self.frame, self.cfg))
+        return None if self._resolved_offset is _UNRESOLVED else self._resolved_offset
+
+    def apply_drone_median(self, median: Optional[float], why: str) -> None:
+        """``on_failure='drone_median'`` for a refused recording: take ``median`` (the
+        median of the accepted estimates of the same drone, from :func:`convert`), or skip
+        the recording (counted as ``bad_recording``) when it is None; ``why`` says how the
+        median was formed or why there is none."""
+        meta_path = self.path / Recording.META
+        if median is None:
+            self._bad_recording(RecordingError(
+                meta_path, 'clock_offset_s', f'{self._refused_reason}; no drone median: {why}; '
+                                             'recording skipped (clock_align.on_failure)'))
+            return
+        self.stats['clock'] = dict(self.stats['clock'], source='drone_median',
+                                   offset_s=float(median))
+        self.stats['warnings'].append(f'{meta_path}: {self._refused_reason}; took the drone '
+                                      f'median {median:+.4f} s ({why})')
+        self._resolved_offset = float(median)
 
     # ---------------------------------------------------------------- main loop
     def run(self):
@@ -358,8 +432,10 @@ class RecordingConverter:
             return samples, self.stats
         ref_ns = reference_ns(self.cam)
         north, east = grid_axes(self.frame, cfg)
-        offset = self._clock_offset(ref_ns, north, east)
+        offset = self.resolve_clock()
         if offset is None:                 # refused and skipped: counted as bad_recording
+            if self.stats['error'] is None:  # refused, drone median never applied
+                self.apply_drone_median(None, 'convert() did not apply one')
             return samples, self.stats
         track = log_to_track(self.log, self.frame, offset, ref_ns / NS, cfg.min_gps_level,
                              north, east)
@@ -530,6 +606,19 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
             dict(cfg.split_ratios), cfg.seed, cfg.use_split_tags)
         for c in ok:
             c.split, c.stats['split_source'] = assigned[c.path.name]
+    ca = cfg.get('clock_align') or {}
+    if ca.get('enabled', False) and clock_on_failure(cfg) == 'drone_median':
+        ok = [c for c in convs if c.loaded]
+        for c in ok:
+            c.resolve_clock()
+        medians = drone_medians(ok, int(ca.get('median_min_estimates', 3)),
+                                float(ca.get('median_max_spread_s', 0.02)))
+        for c in ok:
+            if (c.stats.get('clock') or {}).get('source') == 'refused' and \
+                    c.stats['error'] is None:
+                drone = c.stats['drone_model']
+                c.apply_drone_median(*medians.get(
+                    drone, (None, f'no accepted estimate of {drone}')))
     bar = None
     if cfg.show_progress and verbose:
         from mmengine.utils import ProgressBar
@@ -572,6 +661,6 @@ def convert(root_path, out_dir, extra_tag: str = 'uav', cfg=None, strict: bool =
     return summary
 
 
-__all__ = ['CLASSES', 'CAM', 'INFO_VERSION', 'RADAR_POINTS_DIR', 'assign_blocks',
-           'assign_recordings', 'Skip',
+__all__ = ['CLASSES', 'CAM', 'INFO_VERSION', 'RADAR_POINTS_DIR', 'CLOCK_ON_FAILURE',
+           'clock_on_failure', 'assign_blocks', 'assign_recordings', 'drone_medians', 'Skip',
            'RecordingConverter', 'convert']

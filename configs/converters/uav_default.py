@@ -32,10 +32,15 @@ sensor_latency_s = dict(camera=0.0, radar=0.0)
 # range against the RTK range (data_converters/clock_align.py; docs/data_format.md "Time").
 # An explicit clock_offset_s in meta.json always wins. On failure the converter assumes 0 s,
 # warns and reports the reason (on_failure='assume_zero'), or skips the recording, counted
-# as bad_recording with the reason (on_failure='skip_recording').
+# as bad_recording with the reason (on_failure='skip_recording'), or takes the median of the
+# accepted estimates of the recordings of the same drone_model in this conversion
+# (on_failure='drone_median': one drone, one session, one log clock; skipped when there are
+# fewer than median_min_estimates or they spread more than median_max_spread_s).
 clock_align = dict(
     enabled=True,
     on_failure='assume_zero',
+    median_min_estimates=3,
+    median_max_spread_s=0.02,     # s, median absolute deviation of the drone's estimates
     search_s=5.0,                 # candidate offsets within +- this (s)
     coarse_step_s=0.02,           # coarse grid (s): << range_sigma_m / the fastest range rate
     fine_step_s=0.002,            # refinement grid (s), then a parabola through the minimum

@@ -14,5 +14,9 @@ sensor_latency_s = dict(camera=0.06, radar=0.04)
 # a benchmark keeps no sample whose labels are shifted by an unknown clock offset; the
 # Doppler check's tolerance above the v2 radar's Doppler bin (0.43 m/s) plus its noise (a
 # 0.5 m/s tolerance refused 3 of 48 recordings whose offsets were right within 0.003 s)
+# A refused recording takes the median of the same drone's accepted estimates (one drone
+# clock per session; uav_sim_small.py gives every recording the same 0.25 s): on the main job's 48
+# recordings 7 were refused and skipping them left 7 of the 48 (split x condition) cells
+# empty, the median keeps every condition in every split.
 clock_align = dict(min_motion_s=2.0, min_associated_s=1.0, doppler_tol_mps=0.75,
-                   on_failure='skip_recording')
+                   on_failure='drone_median')

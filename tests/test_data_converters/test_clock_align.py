@@ -204,8 +204,9 @@ def test_converter_meta_override_wins_and_null_is_estimated(tmp_path):
     assert clocks['meta'] == {'source': 'meta', 'offset_s': 0.0}
     assert clocks['null']['source'] == 'estimated'
     assert abs(clocks['null']['offset_s'] - 1.0) < 0.01
-    assert summary['totals']['clock_offset'] == {'meta': 1, 'estimated': 1, 'assumed_zero': 0,
-                                                 'skipped': 0, 'refused': {}, 'warnings': {}}
+    assert summary['totals']['clock_offset'] == {'meta': 1, 'estimated': 1, 'drone_median': 0,
+                                                 'assumed_zero': 0, 'skipped': 0, 'refused': {},
+                                                 'warnings': {}}
     assert 'clock null: estimated +1.00' in format_summary(summary)
     errs = {'meta': [], 'null': []}
     infos = mmengine.load(str(out / 'uav_infos_train.pkl'))
@@ -247,6 +248,57 @@ def test_converter_refusal_falls_back_to_zero_and_is_counted(tmp_path):
                               **{'clock_align.enabled': False}), verbose=False)
     assert summary['recordings'][0]['clock']['status'] == 'disabled'
     assert any('clock alignment is disabled' in w for w in summary['warnings'])
+
+
+def test_converter_refusal_takes_the_drone_median(tmp_path):
+    """on_failure='drone_median': a hovering recording (refused) takes the median of the
+    same drone's accepted estimates (three flights, true offset 1 s) and its boxes follow
+    the truth; with too few estimates, or another drone model, it is skipped and says why."""
+    for i in range(3):
+        _factory(tmp_path, name=f'fly{i}', v=(0.5 * i - 0.5, 2.0, 0.0))
+    hover = _factory(tmp_path, name='hover', v=(0.0, 0.0, 0.0), yaw_rate=0.0)
+    opts = dict(block_s=100.0, min_blocks_per_split=0,
+                **{'clock_align.on_failure': 'drone_median'})
+    out = tmp_path / 'out'
+    summary = uc.convert(tmp_path / 'src', out, 'uav', _cfg(**opts), verbose=False)
+    clocks = {st['recording']: st['clock'] for st in summary['recordings']}
+    assert clocks['hover']['source'] == 'drone_median'
+    assert clocks['hover']['status'] == 'hovering'
+    estimates = [clocks[f'fly{i}']['offset_s'] for i in range(3)]
+    assert clocks['hover']['offset_s'] == pytest.approx(float(np.median(estimates)))
+    assert abs(clocks['hover']['offset_s'] - 1.0) < 0.01
+    co = summary['totals']['clock_offset']
+    assert (co['estimated'], co['drone_median'], co['skipped']) == (3, 1, 0)
+    assert co['refused'] == {'hovering': 1}
+    assert 'clock hover: drone median +1.00' in format_summary(summary)
+    assert any('took the drone median' in w and 'median of 3 accepted estimates of mavic3e'
+               in w for w in summary['warnings'])
+    smp = [d for d in _centres(out) if d['recording'] == 'hover']
+    assert len(smp) > 10
+    for d in smp:
+        pos, _, _ = hover.pose([d['timestamp_ns']])
+        box = d['instances'][0]['bbox_3d']
+        assert np.linalg.norm(np.array(box[:3]) + [0, 0, box[5] / 2] - pos[0]) < 0.03
+    # four estimates needed: none formed, the hovering recording is skipped and counted
+    summary = uc.convert(tmp_path / 'src', tmp_path / 'out2', 'uav', _cfg(
+        **opts, **{'clock_align.median_min_estimates': 4}), verbose=False)
+    st = {s['recording']: s for s in summary['recordings']}['hover']
+    assert st['kept'] == 0 and summary['totals']['bad_recording'] == 1
+    assert 'no drone median: 3 accepted estimate(s) of mavic3e < 4' in st['error']
+    assert summary['totals']['clock_offset']['skipped'] == 1
+
+
+def test_drone_medians_refuses_spread_estimates():
+    class _Conv:                   # the stats a RecordingConverter carries after its clock
+        def __init__(self, drone, off, source='estimated'):
+            self.stats = dict(drone_model=drone, clock=dict(source=source, offset_s=off))
+    convs = [_Conv('a', 0.24), _Conv('a', 0.25), _Conv('a', 0.27), _Conv('a', None, 'refused'),
+             _Conv('b', 0.1), _Conv('b', 0.5), _Conv('b', 0.9)]
+    med = uc.drone_medians(convs, min_estimates=3, max_spread_s=0.02)
+    assert med['a'][0] == pytest.approx(0.25) and 'deviation 0.0100 s' in med['a'][1]
+    assert med['b'][0] is None and 'spread 0.4000 s' in med['b'][1]
+    with pytest.raises(ValueError, match="on_failure: 'guess' not in"):
+        uc.clock_on_failure(_cfg(**{'clock_align.on_failure': 'guess'}))
 
 
 def test_converter_uses_the_estimate_on_a_simulated_recording(tmp_path):

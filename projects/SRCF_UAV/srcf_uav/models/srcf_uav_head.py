@@ -29,6 +29,11 @@ from .box_coding import lidar_to_query
 from .srcf_uav_decoder import decoder_geometry
 
 
+def bbox_preds_device_type(out: dict) -> str:
+    """'cpu' / 'cuda' of the head outputs (for ``torch.autocast``)."""
+    return out['bbox_preds'][-1].device.type
+
+
 @MODELS.register_module()
 class SRCFUAVHead(BaseModule):
     """Detection head of SRCF-UAV.
@@ -190,7 +195,18 @@ class SRCFUAVHead(BaseModule):
                      batch_gt_instances_3d: List[InstanceData],
                      batch_gt_instances: Optional[List[InstanceData]] = None
                      ) -> Dict[str, Tensor]:
-        cls_scores, bbox_preds = out['cls_scores'], out['bbox_preds']
+        # the losses in fp32 also under bf16 autocast (UAVBf16OptimWrapper): matching,
+        # targets and the focal / L1 sums need fp32's mantissa
+        with torch.autocast(bbox_preds_device_type(out), enabled=False):
+            return self._loss_by_feat_fp32(out, metas, batch_gt_instances_3d,
+                                           batch_gt_instances)
+
+    def _loss_by_feat_fp32(self, out: dict, metas: List[dict],
+                           batch_gt_instances_3d: List[InstanceData],
+                           batch_gt_instances: Optional[List[InstanceData]] = None
+                           ) -> Dict[str, Tensor]:
+        cls_scores = [c.float() for c in out['cls_scores']]
+        bbox_preds = [b.float() for b in out['bbox_preds']]
         device = bbox_preds[-1].device
         gt_labels_list, gt_reg_list = [], []
         for gt in batch_gt_instances_3d:
@@ -213,6 +229,9 @@ class SRCFUAVHead(BaseModule):
             losses[f'{prefix}loss_bbox'] = loss_bbox
 
         proposal = out.get('init', {}).get('proposal')
+        if proposal is not None:
+            proposal = {k: v.float() if isinstance(v, Tensor) and v.is_floating_point()
+                        else v for k, v in proposal.items()}
         if proposal is not None and batch_gt_instances is not None:
             gts_2d = [self._valid_2d(g, device) for g in batch_gt_instances]
             for k, v in self.query_init.loss(proposal, gts_2d, metas).items():
