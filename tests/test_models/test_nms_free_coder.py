@@ -77,3 +77,25 @@ def test_decode_known_box():
     assert torch.allclose(out['bboxes'].gravity_center, torch.tensor([[0.0, 17.5, 7.0]]),
                           atol=1e-5)
     assert out['scores'].tolist() == [0.5]
+
+
+def test_circle_nms_drops_lower_boxes_within_the_radius_per_class():
+    # four boxes of class 0: A (0, 10) 0.9, B 1.5 m from A 0.8, C 2.5 m from A 0.7,
+    # D on A but class 1 (another class is not suppressed); radius 2 m keeps A, C, D
+    boxes = torch.zeros(4, 9)
+    boxes[:, 3:6] = 0.4
+    boxes[:, :2] = torch.tensor([[0.0, 10.0], [1.5, 10.0], [0.0, 12.5], [0.0, 10.0]])
+    q = lidar_to_query(boxes, PC_RANGE)
+    scores = torch.tensor([0.9, 0.8, 0.7, 0.6])
+    logits = torch.full((4, 2), -20.0)
+    logits[[0, 1, 2], 0] = torch.logit(scores[:3])
+    logits[3, 1] = torch.logit(scores[3])
+    out = _coder(num_classes=2, max_num=4, circle_nms_radius=2.0).decode(logits, q)
+    assert out['query_index'].tolist() == [0, 2, 3]
+    assert torch.allclose(out['scores'], scores[[0, 2, 3]])
+    assert out['labels'].tolist() == [0, 0, 1]
+    # 1.5 m is outside a 1 m radius: all four stay; None (default) is NMS-free
+    assert _coder(num_classes=2, max_num=4, circle_nms_radius=1.0).decode(
+        logits, q)['query_index'].tolist() == [0, 1, 2, 3]
+    assert _coder(num_classes=2, max_num=4).decode(logits, q)['query_index'].tolist() == \
+        [0, 1, 2, 3]

@@ -1,4 +1,5 @@
 """SRCFUAV end to end on generated batches (CPU config, reduced)."""
+import contextlib
 
 import pytest
 import torch
@@ -93,7 +94,9 @@ def _no_dropout(cfg):
     return cfg
 
 
-def _train(model, inputs, samples, steps, lr, decay_at=None):
+def _train(model, inputs, samples, steps, lr, decay_at=None, context=None):
+    """AdamW steps on one batch; ``context(model)`` (e.g. an optim wrapper's
+    ``optim_context``) wraps each forward. Returns the total loss per step."""
     opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
     model.train()
     hist = []
@@ -101,7 +104,8 @@ def _train(model, inputs, samples, steps, lr, decay_at=None):
         if decay_at is not None and step == int(decay_at * steps):
             for group in opt.param_groups:       # settle: lr x 0.1 for the last steps
                 group['lr'] = lr * 0.1
-        losses = model.loss(inputs, samples)
+        with (context(model) if context is not None else contextlib.nullcontext()):
+            losses = model.loss(inputs, samples)
         total = sum(v for k, v in losses.items() if 'loss' in k)
         opt.zero_grad()
         total.backward()

@@ -72,6 +72,28 @@ def test_targets_and_metric_centre():
     assert torch.allclose(bt[3], gt_reg[0]) and bw[3].sum() == 10 and bw.sum() == 10
 
 
+def test_one_to_many_matches_the_k_cheapest_queries():
+    """num_matches_per_gt = 3: the GT takes the 3 queries nearest to it (all scoring the
+    same, so the L1 cost decides), each with the GT's target; k is capped at Q / #GT."""
+    cfg = small_model_cfg()
+    cfg.pts_bbox_head.train_cfg = dict(num_matches_per_gt=3)
+    head = build_model(cfg).pts_bbox_head
+    Q = 6
+    gt_reg = head._to_reg(torch.full((1, 10), 0.5))
+    bbox_pred = torch.full((Q, 10), 0.5)
+    for q, off in enumerate([0.30, 0.01, 0.20, 0.02, 0.40, 0.03]):
+        bbox_pred[q, 0] += off                   # query q is off by off x 72 m in x
+    cls = torch.zeros(Q, 1)
+    labels, lw, bt, bw, npos = head._get_target_single(cls, bbox_pred, torch.tensor([0]),
+                                                       gt_reg)
+    assert npos == 3 and labels.tolist() == [1, 0, 1, 0, 1, 0]
+    assert torch.allclose(bt[[1, 3, 5]], gt_reg.expand(3, -1)) and bw.sum() == 30
+    head.num_matches_per_gt = 10                 # more than Q / #GT = 3 per GT: capped
+    two = torch.cat([gt_reg, head._to_reg(torch.full((1, 10), 0.2))])
+    *_, npos = head._get_target_single(cls, bbox_pred, torch.tensor([0, 0]), two)
+    assert npos == Q
+
+
 def test_predict(model_and_batch):
     model, inputs, samples = model_and_batch
     model.eval()

@@ -110,9 +110,13 @@ class SpatialTemporalSampling(BaseModule):
         xy = pts[:, None, ..., :2] - dxy                             # (B, V, G, Q, P, 2)
         z = pts[:, None, ..., 2:].expand(xy.shape[:-1] + (1,))
         pts = torch.cat([xy, z], dim=-1)                              # (B, V, G, Q, P, 3)
-        l2i = lidar2img.to(points.dtype)
-        cam = torch.einsum('bvij,bvgqpj->bvgqpi', l2i[..., :3, :3], pts) + \
-            l2i[:, :, None, None, None, :3, 3]
+        # in fp32 also under bf16 autocast: bf16's 8-bit mantissa on fx ~ 500 px moves the
+        # projected points by pixels (a bf16-trained detector then learnt no boxes)
+        with torch.autocast(points.device.type, enabled=False):
+            pts = pts.float()
+            l2i = lidar2img.float()
+            cam = torch.einsum('bvij,bvgqpj->bvgqpi', l2i[..., :3, :3], pts) + \
+                l2i[:, :, None, None, None, :3, 3]
         depth = cam[..., 2]
         uv = cam[..., :2] / depth.clamp(min=self.eps).unsqueeze(-1)
         u, v = uv[..., 0] / W, uv[..., 1] / H

@@ -53,8 +53,14 @@ class SRCFUAVHead(BaseModule):
             positives reduced over GPUs (DETR-style).
         bbox_coder (dict): ``NMSFreeBBoxCoder`` config (``pc_range`` / ``num_classes`` /
             ``max_num`` / ``score_threshold`` filled from the head and ``test_cfg``).
-        train_cfg (dict): ``assigner`` config (``UAVHungarianAssigner3D``).
-        test_cfg (dict): ``max_num``, ``score_threshold``.
+        train_cfg (dict): ``assigner`` config (``UAVHungarianAssigner3D``) and
+            ``num_matches_per_gt`` (default 1, the paper's one-to-one matching): k > 1
+            repeats every GT k times before the Hungarian matching, so each GT gets its k
+            cheapest distinct queries as positives (H-DETR's one-to-many trick on the same
+            queries, as DETA does): k x the positives for a model trained for minutes, at
+            the price of duplicates that the coder's ``circle_nms_radius`` removes.
+        test_cfg (dict): ``max_num``, ``score_threshold``, ``post_center_range``,
+            ``circle_nms_radius`` (the coder's).
     """
 
     def __init__(self,
@@ -100,11 +106,13 @@ class SRCFUAVHead(BaseModule):
                              cls_cost=dict(type='mmdet.FocalLossCost', weight=2.0),
                              reg_cost_weight=0.25))
         self.assigner = TASK_UTILS.build(assigner)
+        self.num_matches_per_gt = int(self.train_cfg.get('num_matches_per_gt', 1))
+        assert self.num_matches_per_gt >= 1, 'num_matches_per_gt >= 1'
 
         coder = dict(bbox_coder)
         coder.setdefault('pc_range', self.pc_range)
         coder.setdefault('num_classes', num_classes)
-        for key in ('max_num', 'score_threshold', 'post_center_range'):
+        for key in ('max_num', 'score_threshold', 'post_center_range', 'circle_nms_radius'):
             if key in self.test_cfg:
                 coder[key] = self.test_cfg[key]
         self.bbox_coder = TASK_UTILS.build(coder)
@@ -143,6 +151,10 @@ class SRCFUAVHead(BaseModule):
     def _get_target_single(self, cls_score: Tensor, bbox_pred: Tensor, gt_labels: Tensor,
                            gt_reg: Tensor) -> Tuple[Tensor, ...]:
         num_q = cls_score.shape[0]
+        k = self.num_matches_per_gt
+        if k > 1:       # one-to-many: each GT k times (at most Q matches in all)
+            k = max(1, min(k, num_q // max(gt_reg.shape[0], 1)))
+            gt_reg, gt_labels = gt_reg.repeat(k, 1), gt_labels.repeat(k)
         assign = self.assigner.assign(self._to_reg(bbox_pred.detach()), cls_score.detach(),
                                       gt_reg, gt_labels)
         pos = torch.nonzero(assign.gt_inds > 0, as_tuple=False).squeeze(-1)
