@@ -6,7 +6,8 @@ _base_ = ['../srcf_uav/srcf-uav-small_r101_4f_640x1664_36e_uav.py']
 model = dict(
     radar_encoder=None,
     pts_bbox_head=dict(
-        query_init=dict(num_uniform=900, num_radar=0, num_proposal=0, proposal_head=None),
+        query_init=dict(num_uniform=900, num_radar=0, num_proposal=0, proposal_head=None,
+                        learn_uniform_boxes=True),   # SparseBEV's learnt query boxes
         decoder=dict(layer_cfg=dict(radar_attn=None, fusion=None))))
 
 _table_row = dict(method='SparseBEV-small', modality='Img', backbone='R-101')

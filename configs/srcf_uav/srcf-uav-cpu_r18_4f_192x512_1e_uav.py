@@ -1,11 +1,15 @@
-# SRCF-UAV sized for CPU development (2 cores, the small simulated dataset, ~800 train
-# samples): ResNet-18 + a 128-channel FPN on 3 levels, 192x512 input, 4 frames, 60
-# queries, 3 decoder layers, batch 2, 1 epoch (the main job's budget); history frames
-# without gradients.
-# Queries: 40 uniform + 10 radar + 1 proposal x 10 depths. After one CPU epoch the one-to-one
-# matching has not yet learnt to suppress duplicates, which sets the mAP: measured on the
-# main job's val split, 120 queries gave 0.98 % mAP, 60 gave 5.07 %, 40 gave 3.24 %.
-# Not a paper configuration; see srcf-uav-tiny_* for that.
+# SRCF-UAV sized for CPU development (2 cores, the small simulated dataset, ~650-750 train
+# samples): ResNet-18 (GroupNorm) + a 128-channel FPN on 3 levels, 192x512 input, 4 frames,
+# 60 queries, 3 decoder layers, batch 2, 1 epoch (the main job's budget), bf16 autocast;
+# history frames without gradients. Not a paper configuration; see srcf-uav-tiny_* for that.
+# Queries: 40 uniform + 10 radar + 1 proposal x 10 depths (on benchmark v1's val split 120
+# queries gave 0.98 % mAP, 60 gave 5.07 %, 40 gave 3.24 %).
+# The recipe, measured step by step on benchmark v2's val split (main job data, seed 0,
+# `work_dirs/exp/run.sh`: `mim train` then `mim test` on uav_infos_val.pkl):
+#   BatchNorm, lr 2e-4, fp32, no NMS (the previous config)           1.47 % mAP
+#   GroupNorm + lr 1e-3 + bf16 (measured together; 1.3 -> 1.0 s/it)  2.71 %
+#   + circle NMS 2 m at test (duplicates had capped the precision)  25.41 %
+#   + one-to-many matching k = 4 (not kept)                         23.50 %
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 embed_dims = 128
@@ -13,13 +17,16 @@ num_levels = 3
 num_heads = 4
 point_cloud_range = {{_base_.point_cloud_range}}
 
-backbone_checkpoint = None   # a local ResNet-18 checkpoint, if there is one
+# GroupNorm in the backbone: the same normalisation for the key frame (trained) and the
+# history frames (no_grad, eval mode) and at test time, where BatchNorm used batch
+# statistics of 2 key images in training and lagging running statistics for the history
+# and at test. A local checkpoint: --cfg-options model.backbone_checkpoint=PATH (a
+# BatchNorm ResNet-18's also needs model.img_backbone.norm_cfg.type=BN).
 model = dict(
     stop_prev_grad=True,
     img_backbone=dict(
-        depth=18, out_indices=(1, 2, 3), frozen_stages=-1, norm_eval=False,
-        init_cfg=None if backbone_checkpoint is None else dict(
-            type='Pretrained', checkpoint=backbone_checkpoint)),
+        depth=18, out_indices=(1, 2, 3),
+        norm_cfg=dict(type='GN', num_groups=32, requires_grad=True)),
     img_neck=dict(in_channels=[128, 256, 512], out_channels=embed_dims,
                   num_outs=num_levels),
     radar_encoder=dict(embed_dims=embed_dims, hidden_dims=[32, 64]),
@@ -37,7 +44,9 @@ model = dict(
                 num_groups=4, num_points=4, out_points=32, ffn_hidden=256,
                 radar_attn=dict(embed_dims=embed_dims, num_heads=num_heads),
                 fusion=dict(embed_dims=embed_dims, num_heads=num_heads))),
-        test_cfg=dict(max_num=100, score_threshold=0.05)))
+        # CenterPoint's circle NMS in BEV (2 m, the metric's middle threshold): after one
+        # CPU epoch several near-equal boxes sit on each drone (1.47 -> 25.41 % above)
+        test_cfg=dict(max_num=100, score_threshold=0.05, circle_nms_radius=2.0)))
 
 # 192x512: ratio 1 = the source width (1920) fitted to 512 px (-> 512x288), 192 rows kept.
 img_size = (192, 512)
@@ -83,11 +92,14 @@ val_evaluator = dict(table_row=_table_row)
 test_evaluator = dict(table_row=_table_row)
 
 # Random-init backbone (no ImageNet weights offline): it trains at the full lr here
-# (the paper's x 0.1 backbone multiplier assumes a pretrained backbone).
-max_epochs = 1   # ~412 iterations on the main job's 824 training samples, ~8 min
+# (the paper's x 0.1 backbone multiplier assumes a pretrained backbone). lr 1e-3 for a
+# one-epoch schedule from scratch; bf16 autocast on the CPU's AMX / avx512_bf16 units
+# (UAVBf16OptimWrapper; fp32 where the CPU lacks them; the losses stay fp32).
+max_epochs = 1   # ~330-370 iterations on the main job's training samples, ~6 min
 warmup_iters = 100
 optim_wrapper = dict(
-    optimizer=dict(lr=2e-4),
+    type='UAVBf16OptimWrapper',
+    optimizer=dict(lr=1e-3),
     paramwise_cfg=dict(custom_keys={'img_backbone': dict(lr_mult=1.0),
                                     'sampling_offset': dict(lr_mult=0.1)}))
 param_scheduler = [

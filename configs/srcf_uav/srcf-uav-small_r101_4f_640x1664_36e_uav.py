@@ -2,10 +2,8 @@
 # model (4 frames, L = 5, K = 32, alpha = beta = 0.5), 36 epochs, total batch 16.
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
-backbone_checkpoint = None
-model = dict(
-    img_backbone=dict(depth=101, init_cfg=None if backbone_checkpoint is None else dict(
-        type='Pretrained', checkpoint=backbone_checkpoint)))
+# ImageNet ResNet-101 weights: --cfg-options model.backbone_checkpoint=/path/r101.pth
+model = dict(img_backbone=dict(depth=101))
 
 # 640x1664: the source width (1920) fitted to 1664 px (-> 1664x936), 640 rows cropped.
 img_size = (640, 1664)

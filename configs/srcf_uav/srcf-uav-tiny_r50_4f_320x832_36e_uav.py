@@ -7,14 +7,12 @@ _base_ = [
     '../_base_/default_runtime.py',
 ]
 
-# ImageNet weights cannot be downloaded here: None = random init; set a local checkpoint
-# path (mmdet / torchvision ResNet-50 weights) to initialise the backbone from it.
-backbone_checkpoint = None
-
-model = dict(
-    data_preprocessor={{_base_.img_data_preprocessor}},
-    img_backbone=dict(init_cfg=None if backbone_checkpoint is None else dict(
-        type='Pretrained', checkpoint=backbone_checkpoint)))
+# ImageNet weights cannot be downloaded here: by default the backbone starts random and
+# trains from scratch (the base model's scratch_backbone: no frozen stem, BatchNorm
+# trained); `--cfg-options model.backbone_checkpoint=/path/r50.pth` (a local mmdet /
+# torchvision ResNet-50 checkpoint) loads it and keeps the paper's frozen stem and
+# frozen BatchNorm statistics. The paper's backbone lr x 0.1 stays in either case.
+model = dict(data_preprocessor={{_base_.img_data_preprocessor}})
 
 train_dataloader = dict(batch_size=8)     # x 2 GPUs = 16
 

@@ -153,3 +153,43 @@ def test_loops_are_consistent_for_the_runner(path):
         assert cfg[f'{split}_evaluator']['type'] == 'UAVMetric', split
         assert cfg[f'{split}_dataloader']['dataset']['pipeline'] == cfg.test_pipeline, split
         assert cfg[f'{split}_evaluator']['table_row']['method'], split
+
+
+@pytest.mark.parametrize('path', CONFIGS, ids=lambda p: osp.basename(p))
+def test_backbone_checkpoint_from_cfg_options(path, tmp_path):
+    """`--cfg-options model.backbone_checkpoint=PATH` reaches every config's backbone as a
+    Pretrained init_cfg (the ResNet is built, not just the dict): built with one, the
+    paper configs keep their frozen stem / BN statistics; without, they train from
+    scratch."""
+    from mmdet3d.registry import MODELS
+    cfg = Config.fromfile(path)
+    ckpt = str(tmp_path / 'resnet.pth')
+    cfg.merge_from_dict({'model.backbone_checkpoint': ckpt})
+    cfg.model.pop('data_preprocessor', None)
+    bb_cfg = cfg.model.img_backbone
+    model = MODELS.build(cfg.model)
+    assert model.img_backbone.init_cfg == dict(type='Pretrained', checkpoint=ckpt)
+    assert model.img_backbone.frozen_stages == bb_cfg.get('frozen_stages', -1)
+    plain = Config.fromfile(path).model
+    plain.pop('data_preprocessor', None)
+    scratch = MODELS.build(plain)
+    assert scratch.img_backbone.frozen_stages == -1 and not scratch.img_backbone.norm_eval
+
+
+def test_backbone_checkpoint_is_loaded(tmp_path):
+    """A local checkpoint written by the test is what init_weights loads."""
+    import torch
+    from mmdet3d.registry import MODELS
+    path = osp.join(ROOT, 'configs', 'srcf_uav', 'srcf-uav-cpu_r18_4f_192x512_1e_uav.py')
+    cfg = Config.fromfile(path)
+    cfg.model.pop('data_preprocessor', None)
+    donor = MODELS.build(cfg.model).img_backbone
+    for p in donor.parameters():
+        torch.nn.init.constant_(p, 0.125)
+    ckpt = str(tmp_path / 'r18.pth')
+    torch.save({'state_dict': donor.state_dict()}, ckpt)
+    cfg.merge_from_dict({'model.backbone_checkpoint': ckpt})
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    for name, p in model.img_backbone.named_parameters():
+        assert torch.all(p == 0.125), name

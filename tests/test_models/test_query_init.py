@@ -134,6 +134,35 @@ def test_uniform_mode_state():
     assert out['proposal'] is None and m.loss(out['proposal'], [], []) == {}
 
 
+def test_learned_uniform_boxes_start_on_the_grid_and_learn():
+    """SparseBEV's learned query boxes: the uniform block starts as the fixed grid with the
+    size prior; a loss pulling every centre towards (5, 20, 8) and sizes towards 1 m moves
+    the parameters (and the fixed version has none)."""
+    m = build(num_uniform=24, num_radar=4, learn_uniform_boxes=True)
+    fixed = build(num_uniform=24, num_radar=4)
+    assert sum(p.numel() for p in m.parameters()) == \
+        sum(p.numel() for p in fixed.parameters()) + 24 * 6
+    out = m(make_feats(), hand_radar(), make_metas())
+    torch.testing.assert_close(_metric(out, m)[0, :24], bev_grid(24, PC_RANGE, 3.0))
+    torch.testing.assert_close(out['query_bbox'][..., 3:6],
+                               torch.tensor([0.5, 0.4, 0.2]).log().expand(2, 28, 3))
+    opt = torch.optim.Adam([m.uniform_box], lr=0.05)
+    target = torch.tensor([5.0, 20.0, 8.0])
+    for _ in range(50):
+        out = m(make_feats(), hand_radar(), make_metas())
+        loss = (_metric(out, m)[:, :24] - target).abs().mean() + \
+            out['query_bbox'][:, :24, 3:6].abs().mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    start = (bev_grid(24, PC_RANGE, 3.0) - target).abs().mean()
+    assert (_metric(out, m)[0, :24] - target).abs().mean() < 0.5 * start
+    assert out['query_bbox'][0, :24, 3:6].abs().max() < 0.2       # from |log 0.2| = 1.6
+    # the radar block keeps the prior size
+    torch.testing.assert_close(out['query_bbox'][0, 24:, 3:6],
+                               torch.tensor([0.5, 0.4, 0.2]).log().expand(4, 3))
+
+
 # ----------------------------------------------------------------------------- radar
 def test_radar_filter_velocity_fov_confidence():
     m = build(num_uniform=4, num_radar=3)
@@ -152,6 +181,23 @@ def test_radar_filter_velocity_fov_confidence():
     xyz2 = _metric(m2(make_feats(), hand_radar(), make_metas()), m2)[0, 4:]
     torch.testing.assert_close(xyz2[:2], torch.tensor([[0.0, 20.0, 4.0]] * 2))
     torch.testing.assert_close(xyz2[2], torch.tensor([1.0, 15.0, 3.0]))
+
+
+def test_radar_rank_by_snr_prefers_the_stronger_echo():
+    """A (1, 15, 3) rcs 10 dBsm and E (-2, 10, 2) rcs 5 from the radar at (0.1, 0, 0.8):
+    by rcs A leads; by SNR (rcs - 40 log10 R) E does: 5 - 40 log10 10.29 = -35.49 against
+    10 - 40 log10 15.19 = -37.26."""
+    origin = np.array([0.1, 0.0, 0.8])
+    snr = {k: c - 40 * np.log10(np.linalg.norm(np.array(p) - origin))
+           for k, p, c in [('A', (1.0, 15.0, 3.0), 10.0), ('E', (-2.0, 10.0, 2.0), 5.0)]}
+    assert snr['E'] == pytest.approx(-35.49, abs=0.01) and snr['A'] == pytest.approx(
+        -37.26, abs=0.01)
+    for rank, first in [('conf', (1.0, 15.0, 3.0)), ('snr', (-2.0, 10.0, 2.0))]:
+        m = build(num_uniform=4, num_radar=1, radar_rank=rank)
+        xyz = _metric(m(make_feats(), hand_radar(), make_metas()), m)[0, 4]
+        torch.testing.assert_close(xyz, torch.tensor(first))
+    with pytest.raises(AssertionError, match='radar_rank'):
+        build(radar_rank='rcs_per_m')
 
 
 def test_radar_fov_uses_key_image():

@@ -31,7 +31,15 @@ num_uniform_wo_radar = num_queries - num_proposal
 num_uniform_wo_proposal = num_queries - num_radar
 uniform_height = 4.0          # m, centre z of the uniform queries (mid-envelope)
 size_prior = (0.4, 0.4, 0.15)  # (w, l, h) m: small multirotor
-radar_velocity_range = (0.0, 20.0)
+# Radar queries from movers only: |v_r| above one Doppler bin of the v2 radar (0.43 m/s;
+# the out-of-box demo's static clutter removal already drops the zero bin, swaying
+# vegetation fills the first) up to v_max, the unambiguous Doppler velocity
+# lambda / (4 Tc N_tx) = 4.96 mm / (4 x 60 us x 3) = 6.89 m/s (sensors.md, calc): a drone
+# faster than that is measured wrapped into [-v_max, v_max), which DVA's velocity term
+# compares modulo 2 v_max. Ranked by SNR, not rcs (which favours large structures).
+radar_v_max = 6.89
+radar_velocity_range = (0.5, radar_v_max)
+radar_rank = 'snr'
 
 model = dict(
     type='SRCFUAV',
@@ -39,11 +47,17 @@ model = dict(
     # `img_data_preprocessor` (Det3DDataPreprocessor, ImageNet mean / std, BGR -> RGB).
     stop_prev_grad=True,
     num_cams=1,
+    # ImageNet weights: `--cfg-options model.backbone_checkpoint=/path/resnet50.pth` (a local
+    # file; nothing is downloaded). Without one the backbone trains from scratch with every
+    # stage and BatchNorm trainable (the paper's frozen stem and frozen BN statistics
+    # assume ImageNet weights: on random weights they would freeze noise).
+    backbone_checkpoint=None,
+    scratch_backbone=dict(frozen_stages=-1, norm_eval=False),
     img_backbone=dict(
         type='mmdet.ResNet', depth=50, num_stages=4, out_indices=(0, 1, 2, 3),
         frozen_stages=1, norm_cfg=dict(type='BN', requires_grad=True), norm_eval=True,
         style='pytorch', with_cp=False,
-        init_cfg=None),   # leaf configs: `backbone_checkpoint` (ImageNet weights, local)
+        init_cfg=None),   # set from model.backbone_checkpoint at build time
     img_neck=dict(
         type='mmdet.FPN', in_channels=[256, 512, 1024, 2048], out_channels=embed_dims,
         num_outs=num_levels),
@@ -63,7 +77,8 @@ model = dict(
             proposal_depths=dict(depth_min=3.0, depth_max=40.0,
                                  num_depths=num_proposal_depths),
             proposal_mode='3d', uniform_height=uniform_height,
-            radar_velocity_range=radar_velocity_range, size_prior=size_prior,
+            radar_velocity_range=radar_velocity_range, radar_rank=radar_rank,
+            size_prior=size_prior,
             embed_dims=embed_dims, pc_range=point_cloud_range,
             proposal_head=dict(
                 type='UAVProposalHead', level=0, num_proposals=num_proposals,
@@ -89,7 +104,7 @@ model = dict(
                                 num_heads=8, dropout=0.1, pc_range=point_cloud_range),
                 fusion=dict(type='DVAFusion', embed_dims=embed_dims, num_heads=8,
                             num_points=num_radar_points_k, alpha=dva_alpha,
-                            beta=dva_beta, dropout=0.1),
+                            beta=dva_beta, wrap_vmax=radar_v_max, dropout=0.1),
                 velocity_time_norm=True)),
         loss_cls=dict(type='mmdet.FocalLoss', use_sigmoid=True, gamma=2.0, alpha=0.25,
                       loss_weight=2.0),

@@ -7,10 +7,15 @@ A fixed number of queries ``Q = num_uniform + num_radar + num_proposal``, in tha
 * **radar** (``num_radar``): radar points that are real (``mask``), have
   ``|v_r|`` in ``radar_velocity_range``, lie inside ``pc_range``, project into the key
   image with positive depth (the camera FoV) and, optionally, ``conf >= radar_min_conf``;
-  the ``num_radar`` with the highest confidence (``conf``, the rcs) become queries centred
+  the ``num_radar`` ranked first by ``radar_rank`` become queries centred
   on the point, with the Doppler-consistent velocity ``v_r * u[:2]``, ``u`` the unit line
   of sight from ``radar_origin`` (the xy part of the smallest 3D velocity whose radial
-  component is ``v_r``).
+  component is ``v_r``). ``radar_rank``: ``'conf'`` (the rcs, dBsm: large static
+  structures first), or ``'snr'`` (rcs - 40 log10 range + a constant, the radar
+  equation's echo strength: what the radar's own CFAR ranks by, no preference for big
+  objects far away). With a Doppler radar's ``v_max`` the measured ``v_r`` is already
+  wrapped into ``[-v_max, v_max)``, so ``radar_velocity_range`` past ``v_max`` filters
+  nothing: a mover filter is ``(threshold, v_max)``.
 * **proposal** (``num_proposal = num_proposals x num_depths``): the top ``num_proposals``
   peaks of the proposal head on the key frame, each a ray through ``K^-1``, the
   camera-to-world ``R`` and the camera centre (eqs. 1-4, from the key image's
@@ -24,6 +29,11 @@ A radar slot without a valid point, or a proposal slot whose score is below
 ``proposal_score_thr`` (or beyond the heatmap's size), is *filled*: it takes the position
 of the same slot in a fill grid (:func:`bev_grid` with that block's count, at
 ``uniform_height``), zero velocity and the uniform embedding, so shapes never change.
+
+With ``learn_uniform_boxes`` (SparseBEV's learned query boxes) the uniform block's centres
+and sizes are parameters, initialised to the grid and ``size_prior`` (centres kept inside
+the range by a sigmoid), learnt with the rest of the model: the baseline's queries then
+move to where drones are rather than staying on a grid at one height.
 
 State per query (query space, ``box_coding``): normalised centre (clamped to
 ``[centre_eps, 1 - centre_eps]``), ``log`` of ``size_prior = (w, l, h)``, yaw 0
@@ -43,12 +53,16 @@ from mmengine.model import BaseModule
 from mmengine.structures import InstanceData
 from torch import Tensor
 
-from .box_coding import normalize_xyz
+from .box_coding import denormalize_xyz, normalize_xyz
 from .proposal_head import UAVProposalHead
 from .ray_utils import (camera_from_lidar2img, meta_hw, clip_rays_to_range, in_image,
                         linspace_depths, pixels_to_rays, project_points)
 
 SOURCE_UNIFORM, SOURCE_RADAR, SOURCE_PROPOSAL, SOURCE_FILLED = 0, 1, 2, 3
+RADAR_RANKS = ('conf', 'snr')
+# radar equation: echo power ~ rcs / R^4, i.e. SNR (dB) = rcs (dBsm) - 40 log10 R + const
+RADAR_RANGE_EXPONENT_DB = 40.0
+MIN_RANGE_M = 1e-3            # range floor of the SNR ranking's log
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -107,6 +121,13 @@ def _meta_tensor(meta: dict, key: str, device, dtype=torch.float64) -> Optional[
                            dtype=dtype).to(device)
 
 
+def _radar_origins(metas: List[dict], device, dtype) -> Tensor:
+    """``(B, 3)`` radar positions (``radar_origin``, zeros when absent)."""
+    return torch.stack([
+        _meta_tensor(m, 'radar_origin', device) if 'radar_origin' in m
+        else torch.zeros(3, dtype=torch.float64, device=device) for m in metas]).to(dtype)
+
+
 def _key_lidar2img(meta: dict, device) -> Tensor:
     """The key image's (first) ``lidar2img`` as ``(4, 4)`` float64."""
     m = _meta_tensor(meta, 'lidar2img', device)
@@ -156,10 +177,13 @@ class RadarImageQueryInit(BaseModule):
         proposal_level (int): FPN level of a wrapped bare head.
         proposal_score_thr (float): proposals scoring below are filled.
         radar_min_conf (float | None): radar points with ``conf`` below are dropped.
+        radar_rank (str): ``'conf'`` or ``'snr'`` (see the module docstring).
         fov_margin (float): pixels a radar point may lie outside the key image.
         clip_rays_to_range (bool): sample depths in the part of the ray inside pc_range.
         uniform_grid (tuple | None): ``(nx, ny)`` of the uniform grid (default: automatic).
         centre_eps (float): normalised centres are clamped to ``[eps, 1 - eps]``.
+        learn_uniform_boxes (bool): the uniform queries' centres and log sizes are learnt
+            (SparseBEV) instead of fixed.
     """
 
     def __init__(self,
@@ -178,10 +202,12 @@ class RadarImageQueryInit(BaseModule):
                  proposal_level: int = 0,
                  proposal_score_thr: float = 0.05,
                  radar_min_conf: Optional[float] = None,
+                 radar_rank: str = 'conf',
                  fov_margin: float = 0.0,
                  clip_rays_to_range: bool = True,
                  uniform_grid: Optional[Sequence[int]] = None,
                  centre_eps: float = 1e-3,
+                 learn_uniform_boxes: bool = False,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         assert proposal_mode in ('3d', 'bev'), f'proposal_mode {proposal_mode!r}'
@@ -199,6 +225,8 @@ class RadarImageQueryInit(BaseModule):
         self.pc_range = tuple(float(v) for v in pc_range)
         self.proposal_score_thr = float(proposal_score_thr)
         self.radar_min_conf = radar_min_conf
+        assert radar_rank in RADAR_RANKS, f'radar_rank {radar_rank!r} not in {RADAR_RANKS}'
+        self.radar_rank = radar_rank
         self.fov_margin = float(fov_margin)
         self.clip_rays_to_range = clip_rays_to_range
         self.centre_eps = float(centre_eps)
@@ -233,6 +261,14 @@ class RadarImageQueryInit(BaseModule):
                              persistent=False)
         self.register_buffer('log_size', torch.tensor(size_prior, dtype=torch.float32).log(),
                              persistent=False)
+
+        self.uniform_box = None
+        if learn_uniform_boxes and self.num_uniform:
+            # (num_uniform, 6): logit of the normalised centre, log (w, l, h)
+            xyz_n = normalize_xyz(self.uniform_xyz, pc_range).clamp(
+                self.centre_eps, 1 - self.centre_eps)
+            self.uniform_box = nn.Parameter(torch.cat(
+                [torch.logit(xyz_n), self.log_size.expand(self.num_uniform, 3)], -1))
 
         self.source_embed = nn.Embedding(3, embed_dims)
         self.pos_encoder = nn.Sequential(
@@ -273,16 +309,17 @@ class RadarImageQueryInit(BaseModule):
             m = self.fov_margin
             inside = in_image(uv[b] + m, depth[b], (h + 2 * m, w + 2 * m))
             valid[b] = valid[b] & inside
-        score = torch.where(valid, conf, torch.full_like(conf, -float('inf')))
+        rank = conf
+        if self.radar_rank == 'snr':
+            rng = (xyz - _radar_origins(metas, device, dtype).unsqueeze(1)).norm(dim=-1)
+            rank = conf - RADAR_RANGE_EXPONENT_DB * rng.clamp(min=MIN_RANGE_M).log10()
+        score = torch.where(valid, rank, torch.full_like(rank, -float('inf')))
         k = min(R, N)
         top, idx = score.topk(k, dim=1)
         sel_valid = torch.isfinite(top)
         sel_xyz = torch.gather(xyz, 1, idx.unsqueeze(-1).expand(-1, -1, 3))
         sel_vr = torch.gather(vr, 1, idx)
-        origin = torch.stack([
-            _meta_tensor(m, 'radar_origin', device) if 'radar_origin' in m
-            else torch.zeros(3, dtype=torch.float64, device=device) for m in metas]).to(dtype)
-        los = sel_xyz - origin.unsqueeze(1)
+        los = sel_xyz - _radar_origins(metas, device, dtype).unsqueeze(1)
         los = los / los.norm(dim=-1, keepdim=True).clamp(min=1e-6)
         sel_vel = sel_vr.unsqueeze(-1) * los[..., :2]
         xyz_out[:, :k] = torch.where(sel_valid.unsqueeze(-1), sel_xyz, xyz_out[:, :k])
@@ -349,7 +386,9 @@ class RadarImageQueryInit(BaseModule):
         xyz_parts, vel_parts, src_parts = [], [], []
 
         if self.num_uniform:
-            xyz_parts.append(self.uniform_xyz.to(device, dtype).unsqueeze(0).expand(B, -1, -1))
+            uniform = self.uniform_xyz if self.uniform_box is None else denormalize_xyz(
+                self.uniform_box[:, :3].sigmoid(), self.pc_range)
+            xyz_parts.append(uniform.to(device, dtype).unsqueeze(0).expand(B, -1, -1))
             vel_parts.append(ref.new_zeros(B, self.num_uniform, 2))
             src_parts.append(torch.full((B, self.num_uniform), SOURCE_UNIFORM,
                                         dtype=torch.long, device=device))
@@ -377,6 +416,9 @@ class RadarImageQueryInit(BaseModule):
         xyz_n = normalize_xyz(xyz, self.pc_range).clamp(self.centre_eps, 1 - self.centre_eps)
         Q = xyz.shape[1]
         log_size = self.log_size.to(device, dtype).expand(B, Q, 3)
+        if self.uniform_box is not None:   # the learnt sizes of the uniform block (first)
+            log_size = torch.cat([self.uniform_box[:, 3:].to(dtype).expand(B, -1, -1),
+                                  log_size[:, self.num_uniform:]], 1)
         yaw = torch.cat([ref.new_zeros(B, Q, 1), ref.new_ones(B, Q, 1)], -1)
         query_bbox = torch.cat([xyz_n, log_size, yaw, vel], -1)
 

@@ -43,6 +43,13 @@ class SRCFUAV(Base3DDetector):
             ``norm_eval`` / ``frozen_stages``).
         num_cams (int): cameras per frame (V = num_frames x num_cams); overridden by the
             ``num_cams`` metainfo when present.
+        backbone_checkpoint (str, optional): a local checkpoint of the image backbone
+            (ImageNet weights, or ``tools/pretrain_backbone.py``'s): it becomes the
+            backbone's ``init_cfg`` (``Pretrained``) at build time, so
+            ``--cfg-options model.backbone_checkpoint=PATH`` works for every config.
+        scratch_backbone (dict, optional): backbone settings applied when there is no
+            checkpoint (e.g. ``frozen_stages=-1, norm_eval=False``: freezing a random stem
+            or random BatchNorm statistics would not train).
         data_preprocessor (dict): ``Det3DDataPreprocessor`` config (the dataset config's
             ``img_data_preprocessor``).
         train_cfg / test_cfg (dict, optional): mmdet3d-style; ``train_cfg['pts']`` /
@@ -56,11 +63,18 @@ class SRCFUAV(Base3DDetector):
                  radar_encoder: Optional[dict] = None,
                  stop_prev_grad: bool = True,
                  num_cams: int = 1,
+                 backbone_checkpoint: Optional[str] = None,
+                 scratch_backbone: Optional[dict] = None,
                  data_preprocessor: Optional[dict] = None,
                  train_cfg: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(data_preprocessor=data_preprocessor, init_cfg=init_cfg)
+        img_backbone = dict(img_backbone)
+        if backbone_checkpoint:
+            img_backbone['init_cfg'] = dict(type='Pretrained', checkpoint=backbone_checkpoint)
+        elif scratch_backbone:
+            img_backbone.update(scratch_backbone)
         self.img_backbone = MODELS.build(img_backbone)
         self.img_neck = MODELS.build(img_neck)
         self.radar_encoder = MODELS.build(radar_encoder) if radar_encoder else None
