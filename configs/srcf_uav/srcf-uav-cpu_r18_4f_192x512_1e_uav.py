@@ -10,6 +10,9 @@
 #   GroupNorm + lr 1e-3 + bf16 (measured together; 1.3 -> 1.0 s/it)  2.71 %
 #   + circle NMS 2 m at test (duplicates had capped the precision)  25.41 %
 #   + one-to-many matching k = 4 (not kept)                         23.50 %
+#   + radar queries from movers only (0.5 m/s < |v_r| < v_max), ranked
+#     by SNR instead of rcs, Doppler wrapped in DVA (the base model)   36.76 %
+# (one seed each: a single run's spread is not known here; tools/run_tables.py gives it)
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 embed_dims = 128
