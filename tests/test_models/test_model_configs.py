@@ -118,7 +118,11 @@ def _run_row(path, shrink: bool):
         preds = model.predict(inputs, samples)
     assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
     qi = model.pts_bbox_head.query_init
-    assert (qi.proposal_head is None) == (qi_cfg.num_proposal == 0)
+    # every SRCF-UAV row keeps the proposal head and its 2D auxiliary loss, also the init
+    # rows without proposal queries (only the initialisation differs); SparseBEV has none
+    name = osp.basename(path)
+    assert (qi.proposal_head is None) == name.startswith('sparsebev'), name
+    assert any(k.startswith('proposal') for k in losses) == (qi.proposal_head is not None)
     layer = model.pts_bbox_head.decoder.layers[0]
     fusion = cfg.model.pts_bbox_head.decoder.layer_cfg.fusion
     assert (layer.fusion is None) == (fusion is None)

@@ -65,13 +65,13 @@ def test_stop_prev_grad_history_without_grad_in_eval_mode():
     model = build_model(small_model_cfg())
     inputs, samples = make_batch(seed=3)
     calls = []
-    bn = model.img_backbone.bn1
+    bn = model.img_backbone.norm1         # GroupNorm in the CPU config: .training all the same
     h = model.img_backbone.conv1.register_forward_hook(
         lambda m, i, o: calls.append((o.shape[0], torch.is_grad_enabled(), bn.training)))
     model.train()
     feats, _, _ = model.extract_feat(inputs, samples)
     h.remove()
-    # key views (B x 1) with grad, train-mode BN; history (B x 3) without, eval-mode BN
+    # key views (B x 1) with grad, train mode; history (B x 3) without, eval mode
     assert calls == [(2, True, True), (6, False, False)]
     assert model.img_backbone.training and bn.training      # mode restored
     assert feats[0].shape[:2] == (2, 4)
@@ -131,17 +131,18 @@ def _top_box_errors(model, inputs, samples):
 
 
 def test_learns_to_place_boxes():
-    """Fast learning check (default run, ~20 s): from seed 0, 60 AdamW steps on 2 tiny
+    """Fast learning check (default run, ~30 s): from seed 0, 120 AdamW steps on 2 tiny
     samples (32 x 96 images, one drone each, radar around it) bring the top-scored box of
-    each sample from 16 / 32 m to within 1 m of its GT centre (measured: 0.24 / 0.43 m).
-    With the box loss switched off the top boxes end 8-13 m away
-    (``tools/mutation_check.py --only 'box loss'``). The seed is part of the test: other
-    seeds need more steps (seed 2 is still > 10 m off after 60)."""
+    each sample from 33 / 32 m to within 1 m of its GT centre (measured with the CPU
+    config's GroupNorm backbone and mover-only radar queries: 0.19 / 0.10 m; after 90
+    steps one sample is still 10.7 m off). With the box loss switched off the top boxes
+    end metres away (``tools/mutation_check.py --only 'box loss'``). The seed is part of
+    the test: other seeds need other step counts."""
     model = build_model(_no_dropout(small_model_cfg()), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None    # the top box, whatever it scores
     inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())
     before = _top_box_errors(model, inputs, samples)
-    hist = _train(model, inputs, samples, steps=60, lr=1e-3, decay_at=0.6)
+    hist = _train(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.6)
     after = _top_box_errors(model, inputs, samples)
     assert min(before) > 5.0, before                        # not placed by initialisation
     assert max(after) < 1.0, (before, after)

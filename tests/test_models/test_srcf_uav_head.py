@@ -99,10 +99,12 @@ def test_predict(model_and_batch):
     model.eval()
     head = model.pts_bbox_head
     head.bbox_coder.score_threshold = None        # keep everything: shapes only
+    nms, head.bbox_coder.circle_nms_radius = head.bbox_coder.circle_nms_radius, None
     with torch.no_grad():
         mlvl, radar, metas = _feats(model, inputs, samples)
         results = head.predict(mlvl, radar, metas)
     head.bbox_coder.score_threshold = 0.05
+    head.bbox_coder.circle_nms_radius = nms
     assert len(results) == 2
     Q = head.query_init.num_queries
     for r in results:

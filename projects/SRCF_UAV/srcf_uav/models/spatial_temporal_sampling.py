@@ -112,9 +112,10 @@ class SpatialTemporalSampling(BaseModule):
         pts = torch.cat([xy, z], dim=-1)                              # (B, V, G, Q, P, 3)
         # in fp32 also under bf16 autocast: bf16's 8-bit mantissa on fx ~ 500 px moves the
         # projected points by pixels (a bf16-trained detector then learnt no boxes)
+        dtype = torch.promote_types(points.dtype, torch.float32)    # fp32, or fp64 (tests)
         with torch.autocast(points.device.type, enabled=False):
-            pts = pts.float()
-            l2i = lidar2img.float()
+            pts = pts.to(dtype)
+            l2i = lidar2img.to(dtype)
             cam = torch.einsum('bvij,bvgqpj->bvgqpi', l2i[..., :3, :3], pts) + \
                 l2i[:, :, None, None, None, :3, 3]
         depth = cam[..., 2]
