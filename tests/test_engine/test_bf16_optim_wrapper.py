@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from mmdet3d.registry import OPTIM_WRAPPERS
+
 from srcf_uav.engine import UAVBf16OptimWrapper, bf16_optim_wrapper, cpu_has_bf16
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test_models'))
@@ -56,8 +56,8 @@ def test_detector_learns_to_place_boxes_in_bf16():
     """The default run's learning check (test_learns_to_place_boxes: seed 0, top box of
     each sample within 1 m of its GT) with every forward under the wrapper's bf16
     autocast. bf16 takes another path: after fp32's 60 steps its boxes are still 8 / 25 m
-    off (as another seed would be), after 120 steps 0.15 / 0.16 m (fp32 after 60: 0.24 /
-    0.43 m)."""
+    off (as another seed would be), after 120 steps 0.15 / 0.16 m (measured with the
+    earlier BatchNorm CPU config, where fp32 needed 60; the GroupNorm config passes too)."""
     model = build_model(_no_dropout(small_model_cfg()), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None
     inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())

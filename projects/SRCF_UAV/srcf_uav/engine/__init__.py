@@ -1,10 +1,12 @@
 """Training-engine pieces mmengine 0.10.7 lacks: distributed training on CPU processes,
-a loop that resumes mid-epoch exactly, a runner whose checkpoint errors name the file
-(registered in mmdet3d's MODEL_WRAPPERS, LOOPS and RUNNERS)."""
+a loop that resumes mid-epoch exactly, a runner whose checkpoint errors name the file, bf16
+autocast training on a CPU (registered in mmdet3d's MODEL_WRAPPERS, LOOPS, RUNNERS and
+OPTIM_WRAPPERS)."""
 from .bf16_optim_wrapper import UAVBf16OptimWrapper, cpu_has_bf16
 from .cpu_distributed import UAVDistributedDataParallel, enable_cpu_distributed
 from .resumable_loop import UAVEpochBasedTrainLoop, batch_seed
 from .uav_runner import CheckpointError, UAVRunner
 
-__all__ = ['UAVBf16OptimWrapper', 'cpu_has_bf16', 'UAVDistributedDataParallel', 'enable_cpu_distributed', 'UAVEpochBasedTrainLoop',
-           'batch_seed', 'UAVRunner', 'CheckpointError']
+__all__ = ['UAVBf16OptimWrapper', 'cpu_has_bf16', 'UAVDistributedDataParallel',
+           'enable_cpu_distributed', 'UAVEpochBasedTrainLoop', 'batch_seed', 'UAVRunner',
+           'CheckpointError']

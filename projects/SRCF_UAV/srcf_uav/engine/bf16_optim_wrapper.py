@@ -14,11 +14,10 @@ from functools import lru_cache
 
 import torch
 import torch.nn as nn
+from mmdet3d.registry import OPTIM_WRAPPERS
 from mmengine.logging import print_log
 from mmengine.optim import OptimWrapper
 from mmengine.runner.amp import autocast
-
-from mmdet3d.registry import OPTIM_WRAPPERS
 
 # /proc/cpuinfo flags of the x86 units that run bf16 natively
 BF16_CPU_FLAGS = ('avx512_bf16', 'amx_bf16')
