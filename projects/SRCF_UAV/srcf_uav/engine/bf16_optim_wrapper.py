@@ -50,11 +50,11 @@ class UAVBf16OptimWrapper(OptimWrapper):
         super().__init__(*args, **kwargs)
         assert fallback in ('fp32', 'error'), f'fallback {fallback!r}: fp32 or error'
         self.fallback = fallback
-        self._device_type = None
+        self._autocast_args = None        # autocast's device_type / enabled, found once
 
-    def _autocast_device(self, model: nn.Module):
-        """'cpu' / 'cuda' where bf16 autocast is native on the model's device, else None."""
-        if self._device_type is None:
+    def _autocast_kwargs(self, model: nn.Module) -> dict:
+        """``device_type`` of the model and ``enabled``: whether bf16 is native there."""
+        if self._autocast_args is None:
             param = next(model.parameters(), None)
             device = 'cpu' if param is None else param.device.type
             native = cpu_has_bf16() if device == 'cpu' else (
@@ -65,15 +65,11 @@ class UAVBf16OptimWrapper(OptimWrapper):
                 if self.fallback == 'error':
                     raise RuntimeError(msg)
                 print_log(f'{msg}: training in fp32', logger='current')
-            self._device_type = device if native else ''
-        return self._device_type or None
+            self._autocast_args = dict(device_type=device, enabled=native)
+        return self._autocast_args
 
     @contextmanager
     def optim_context(self, model: nn.Module):
-        device = self._autocast_device(model)
-        with super().optim_context(model):
-            if device is None:
-                yield
-            else:
-                with autocast(device_type=device, dtype=torch.bfloat16):
-                    yield
+        kwargs = self._autocast_kwargs(model)
+        with super().optim_context(model), autocast(dtype=torch.bfloat16, **kwargs):
+            yield

@@ -309,9 +309,10 @@ class RadarImageQueryInit(BaseModule):
             m = self.fov_margin
             inside = in_image(uv[b] + m, depth[b], (h + 2 * m, w + 2 * m))
             valid[b] = valid[b] & inside
+        origin = _radar_origins(metas, device, dtype).unsqueeze(1)       # (B, 1, 3)
         rank = conf
         if self.radar_rank == 'snr':
-            rng = (xyz - _radar_origins(metas, device, dtype).unsqueeze(1)).norm(dim=-1)
+            rng = (xyz - origin).norm(dim=-1)
             rank = conf - RADAR_RANGE_EXPONENT_DB * rng.clamp(min=MIN_RANGE_M).log10()
         score = torch.where(valid, rank, torch.full_like(rank, -float('inf')))
         k = min(R, N)
@@ -319,7 +320,7 @@ class RadarImageQueryInit(BaseModule):
         sel_valid = torch.isfinite(top)
         sel_xyz = torch.gather(xyz, 1, idx.unsqueeze(-1).expand(-1, -1, 3))
         sel_vr = torch.gather(vr, 1, idx)
-        los = sel_xyz - _radar_origins(metas, device, dtype).unsqueeze(1)
+        los = sel_xyz - origin
         los = los / los.norm(dim=-1, keepdim=True).clamp(min=1e-6)
         sel_vel = sel_vr.unsqueeze(-1) * los[..., :2]
         xyz_out[:, :k] = torch.where(sel_valid.unsqueeze(-1), sel_xyz, xyz_out[:, :k])

@@ -44,7 +44,7 @@ class SRCFUAV(Base3DDetector):
         num_cams (int): cameras per frame (V = num_frames x num_cams); overridden by the
             ``num_cams`` metainfo when present.
         backbone_checkpoint (str, optional): a local checkpoint of the image backbone
-            (ImageNet weights, or ``tools/pretrain_backbone.py``'s): it becomes the
+            (e.g. ImageNet weights): it becomes the
             backbone's ``init_cfg`` (``Pretrained``) at build time, so
             ``--cfg-options model.backbone_checkpoint=PATH`` works for every config.
         scratch_backbone (dict, optional): backbone settings applied when there is no

@@ -29,11 +29,6 @@ from .box_coding import lidar_to_query
 from .srcf_uav_decoder import decoder_geometry
 
 
-def bbox_preds_device_type(out: dict) -> str:
-    """'cpu' / 'cuda' of the head outputs (for ``torch.autocast``)."""
-    return out['bbox_preds'][-1].device.type
-
-
 @MODELS.register_module()
 class SRCFUAVHead(BaseModule):
     """Detection head of SRCF-UAV.
@@ -209,7 +204,7 @@ class SRCFUAVHead(BaseModule):
                      ) -> Dict[str, Tensor]:
         # the losses in fp32 also under bf16 autocast (UAVBf16OptimWrapper): matching,
         # targets and the focal / L1 sums need fp32's mantissa
-        with torch.autocast(bbox_preds_device_type(out), enabled=False):
+        with torch.autocast(out['bbox_preds'][-1].device.type, enabled=False):
             return self._loss_by_feat_fp32(out, metas, batch_gt_instances_3d,
                                            batch_gt_instances)
 
