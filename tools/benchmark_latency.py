@@ -36,7 +36,11 @@ TOP_PARTS = (('img_backbone', 'backbone'), ('img_neck', 'neck'),
              ('radar_encoder', 'radar encoder'))
 HEAD_PARTS = ('RadarImageQueryInit', 'ScaleAdaptiveSelfAttention', 'RadarSelfAttention',
               'SpatialTemporalSampling', 'DVAFusion', 'RadarCrossAttentionFusion',
-              'RARFusion', 'AdaptiveMixing')
+              'RARFusion', 'AdaptiveMixing',
+              # the baselines' own parts (BEVFormer, RCM-Fusion, CenterFusion, RaCFormer)
+              'BEVFormerEncoder', 'BEVFormerDecoder', 'RCMFusionEncoder',
+              'InstanceLevelFusion', 'FrustumRadarAssociation', 'PolarQueryInit',
+              'LSSViewTransform', 'RayBEVSampling', 'RaySpatialTemporalSampling')
 
 
 def make_data_root(tmp: str) -> str:

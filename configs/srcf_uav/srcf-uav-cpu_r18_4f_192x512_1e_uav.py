@@ -59,8 +59,12 @@ img_aug_train = dict(
     photometric=dict(prob=0.5, brightness_delta=32, contrast_range=(0.75, 1.25),
                      saturation_range=(0.75, 1.25), hue_delta=9),
     test_mode=False)
+# Test on the whole frame (512x288, nothing cropped): the 192-row centre crop cut out 66 %
+# of the test split's drones at 0-10 m (they sit high above a near camera) and 12 % of all.
+# Same checkpoint (train crop 192 rows at random heights), val: 36.76 -> 37.16 % mAP.
+test_img_size = (288, 512)
 img_aug_test = dict(
-    type='UAVImageAug3D', final_size=img_size, test_resize_ratio=1.0, keep_ratio=True,
+    type='UAVImageAug3D', final_size=test_img_size, test_resize_ratio=1.0, keep_ratio=True,
     test_crop_x=0.5, test_crop_y=0.5, test_mode=True)
 train_pipeline = [
     dict(type='LoadUAVMultiFrameImages', num_frames={{_base_.num_frames}},

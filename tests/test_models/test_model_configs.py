@@ -17,6 +17,91 @@ def _layer(cfg):
     return cfg.model.pts_bbox_head.decoder.layer_cfg
 
 
+def _check_bevformer(cfg, name):
+    """BEVFormer rows: image only, no query_init (its own queries), 3 frames in the
+    loaders and the head, BEVFormer-tiny / -small's layer and query counts."""
+    m = cfg.model
+    head = m.pts_bbox_head
+    assert m.radar_encoder is None and head.query_init is None
+    assert head.type == 'BEVFormerHead' and head.encoder.pc_range == cfg.point_cloud_range
+    frames = [p.num_frames for p in (cfg.train_dataloader.dataset.pipeline[0],
+                                     cfg.test_pipeline[0])]
+    assert frames == [3, 3] and head.num_frames == 3
+    if 'cpu' in name:
+        assert head.decoder.num_query == 90 and head.decoder.num_layers == 3
+        return
+    assert head.encoder.num_layers == 3
+    assert head.decoder.num_query == 900 and head.decoder.num_layers == 6
+    assert m.img_neck.num_outs == 1 and m.img_backbone.out_indices == (3, )  # C5 only
+    assert m.img_backbone.depth == (101 if 'small' in name else 50)
+    if 'small' in name:
+        assert cfg.train_dataloader.dataset.pipeline[3].final_size == (640, 1664)
+
+
+def _check_racformer(cfg, name):
+    """RaCFormer rows: radar pillar BEV encoder, polar queries (the CPU row: SRCF-UAV-cpu's
+    60; the paper rows: RaCFormer's 900 = 150 x 6), one ray radius per layer, shrinking."""
+    m = cfg.model
+    head = m.pts_bbox_head
+    assert m.radar_encoder.type == 'RadarPillarBEVEncoder' and head.type == 'RaCFormerHead'
+    assert head.query_init.type == 'PolarQueryInit' and head.view_transform.level >= 0
+    assert head.train_cfg.assigner.type == 'PolarHungarianAssigner3D'
+    assert _layer(cfg).radar_attn is None and _layer(cfg).fusion is None
+    q = head.query_init.num_rays * head.query_init.num_rings
+    radius = head.decoder.ray_radius
+    assert len(radius) == head.decoder.num_layers and list(radius) == sorted(radius)[::-1]
+    assert cfg._table_row.modality == 'Img+Rad'
+    if 'cpu' in name:
+        assert q == 60 and head.decoder.num_layers == 3 and m.img_backbone.depth == 18
+        return
+    assert q == 900 and head.decoder.num_layers == 6
+    assert m.img_backbone.depth == (101 if 'small' in name else 50)
+    if 'small' in name:
+        assert cfg.train_dataloader.dataset.pipeline[3].final_size == (640, 1664)
+
+
+def _check_centerfusion(cfg, name):
+    """CenterFusion rows: one frame in the loaders, the raw radar points, a CenterNet head
+    on the stride-4 FPN level 0 with the frustum association, the backbone of its size."""
+    m = cfg.model
+    head = m.pts_bbox_head
+    assert head.type == 'CenterFusionHead' and 'query_init' not in head
+    assert m.radar_encoder.type == 'RadarPointsEncoder'
+    assert head.association.type == 'FrustumRadarAssociation' and head.feat_level == 0
+    frames = [p.num_frames for p in (cfg.train_dataloader.dataset.pipeline[0],
+                                     cfg.test_pipeline[0])]
+    assert frames == [1, 1]
+    assert m.img_backbone.out_indices == (0, 1, 2, 3)          # FPN level 0 = stride 4
+    assert cfg._table_row.modality == 'Img+Rad'
+    assert m.img_backbone.depth == {'cpu': 18, 'tiny': 50, 'small': 101}[
+        name.split('_')[0].split('-')[1]]
+    if 'small' in name:
+        assert cfg.train_dataloader.dataset.pipeline[3].final_size == (640, 1664)
+
+
+def _check_rcm_fusion(cfg, name):
+    """RCM-Fusion rows: radar pillar BEV, one frame in the loaders and the head, 2 encoder
+    layers with the radar-guided attention and gating, the instance-level refinement."""
+    m = cfg.model
+    head = m.pts_bbox_head
+    assert m.radar_encoder.type == 'RadarPillarBEVEncoder' and head.query_init is None
+    assert head.type == 'RCMFusionHead' and head.encoder.type == 'RCMFusionEncoder'
+    assert head.encoder.num_layers == 2 and head.encoder.layer_cfg.gating_kernel == 7
+    assert head.refine.type == 'InstanceLevelFusion' and head.loss_refine.loss_weight == 0.25
+    frames = [p.num_frames for p in (cfg.train_dataloader.dataset.pipeline[0],
+                                     cfg.test_pipeline[0])]
+    assert frames == [1, 1] and head.num_frames == 1
+    assert cfg._table_row.modality == 'Img+Rad'
+    if 'cpu' in name:
+        assert head.decoder.num_query == 90 and m.img_backbone.depth == 18
+        return
+    assert head.decoder.num_query == 900 and head.num_refine == 300
+    assert m.img_neck.num_outs == 4 and head.encoder.num_levels == 4
+    assert m.img_backbone.depth == (101 if 'small' in name else 50)
+    if 'small' in name:
+        assert cfg.train_dataloader.dataset.pipeline[3].final_size == (640, 1664)
+
+
 @pytest.mark.parametrize('path', CONFIGS, ids=lambda p: osp.basename(p))
 def test_config_parses(path):
     cfg = Config.fromfile(path)
@@ -24,8 +109,20 @@ def test_config_parses(path):
     assert m.type == 'SRCFUAV' and m.data_preprocessor.type == 'Det3DDataPreprocessor'
     assert cfg.custom_imports.imports == ['srcf_uav']   # the package registers everything
     assert cfg.default_scope == 'mmdet3d'
-    qi = m.pts_bbox_head.query_init
+    qi = m.pts_bbox_head.get('query_init')
     name = osp.basename(path)
+    if name.startswith('centerfusion'):
+        _check_centerfusion(cfg, name)
+        return
+    if name.startswith('bevformer'):
+        _check_bevformer(cfg, name)
+        return
+    if name.startswith('rcm-fusion'):
+        _check_rcm_fusion(cfg, name)
+        return
+    if name.startswith('racformer'):
+        _check_racformer(cfg, name)
+        return
     if name.startswith('sparsebev'):
         assert m.radar_encoder is None and _layer(cfg).fusion is None
         assert _layer(cfg).radar_attn is None and qi.num_radar == qi.num_proposal == 0
@@ -62,10 +159,20 @@ def test_config_parses(path):
 @pytest.mark.parametrize('name', [
     'srcf_uav/srcf-uav-tiny_r50_4f_320x832_36e_uav.py',
     'baselines/sparsebev-tiny_r50_4f_320x832_36e_uav.py',
+    'baselines/bevformer-tiny_r50_3f_320x832_36e_uav.py',
+    'baselines/racformer-tiny_r50_4f_320x832_36e_uav.py',
     'ablations/srcf-uav-tiny-fusion-rar_r50_4f_320x832_36e_uav.py'])
 def test_config_builds(name):
     cfg = Config.fromfile(osp.join(ROOT, 'configs', name))
     model = build_model(cfg.model)
+    if 'bevformer' in name:
+        assert type(model.pts_bbox_head).__name__ == 'BEVFormerHead'
+        assert model.pts_bbox_head.query_init is None
+        return
+    if 'racformer' in name:
+        assert type(model.pts_bbox_head).__name__ == 'RaCFormerHead'
+        assert model.pts_bbox_head.query_init.num_queries == 900
+        return
     lc = _layer(cfg)
     if lc.fusion is not None:
         assert model.pts_bbox_head.decoder.layers[0].fusion is not None
@@ -99,7 +206,15 @@ def _run_row(path, shrink: bool):
     m = cfg.model
     m.img_backbone.update(depth=18, init_cfg=None)
     m.img_neck.in_channels = [64, 128, 256, 512][-len(m.img_neck.in_channels):]
-    qi_cfg = m.pts_bbox_head.query_init
+    qi_cfg = m.pts_bbox_head.get('query_init')
+    if m.pts_bbox_head.type == 'CenterFusionHead':
+        return _run_centerfusion_row(m, shrink)
+    if m.pts_bbox_head.type == 'RCMFusionHead':
+        return _run_rcm_fusion_row(m, shrink)
+    if qi_cfg is None:          # BEVFormer: its own queries; shrink its grid and layers
+        return _run_bevformer_row(m, shrink)
+    if qi_cfg.type == 'PolarQueryInit':
+        return _run_racformer_row(m, shrink)
     if shrink:
         # the same sources and modes, a tenth of the queries and 2 layers
         depths = qi_cfg.proposal_depths.num_depths
@@ -128,6 +243,109 @@ def _run_row(path, shrink: bool):
     assert (layer.fusion is None) == (fusion is None)
     if fusion is not None:
         assert type(layer.fusion).__name__ == fusion.type
+
+
+def _run_bevformer_row(m, shrink: bool):
+    import torch
+
+    from _detector_factory import make_batch
+    head = m.pts_bbox_head
+    if shrink:
+        head.decoder.num_query //= 10
+        head.decoder.num_layers = head.encoder.num_layers = 2
+        head.encoder.bev_h //= 4
+        head.encoder.bev_w //= 4
+    model = build_model(m)
+    inputs, samples = make_batch(seed=1)
+    model.train()
+    with torch.no_grad():
+        losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    assert not any(k.startswith('proposal') for k in losses)       # no proposal network
+    assert f'd{head.decoder.num_layers - 2}.loss_cls' in losses
+    model.eval()
+    with torch.no_grad():
+        preds = model.predict(inputs, samples)
+    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
+
+
+def _run_rcm_fusion_row(m, shrink: bool):
+    import torch
+
+    from _detector_factory import make_batch
+    head = m.pts_bbox_head
+    if shrink:      # a tenth of the queries / refined boxes, 2 decoder layers, 1/4 the BEV
+        head.decoder.num_query //= 10
+        head.num_refine //= 10
+        head.decoder.num_layers = 2
+        head.encoder.bev_h //= 4
+        head.encoder.bev_w //= 4
+    model = build_model(m)
+    inputs, samples = make_batch(seed=1)
+    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])        # the configs' one frame
+    for s in samples:
+        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
+                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1))
+    model.train()
+    with torch.no_grad():
+        losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    assert 'refine.loss_bbox' in losses and not any(k.startswith('proposal') for k in losses)
+    model.eval()
+    with torch.no_grad():
+        preds = model.predict(inputs, samples)
+    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
+
+
+def _run_racformer_row(m, shrink: bool):
+    import torch
+
+    from _detector_factory import make_batch
+    head = m.pts_bbox_head
+    if shrink:      # a tenth of the rays, 2 layers, half the depth bins, 2 m BEV cells
+        head.query_init.num_rays //= 10
+        head.decoder.num_layers = 2
+        head.decoder.ray_radius = head.decoder.ray_radius[:2]
+        head.view_transform.num_depth_bins //= 2
+        head.view_transform.bev_cell = m.radar_encoder.pillar_size = (2.0, 2.0)
+    model = build_model(m)
+    inputs, samples = make_batch(seed=1)
+    # the configs' radar_use_dim 6: a dt channel (4 sweeps, 0.05 s apart)
+    inputs['points'] = [torch.cat([p, -0.05 * (torch.arange(len(p)) % 4)[:, None]], 1)
+                        for p in inputs['points']]
+    model.train()
+    with torch.no_grad():
+        losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    assert 'loss_depth' in losses and not any(k.startswith('proposal') for k in losses)
+    model.eval()
+    with torch.no_grad():
+        preds = model.predict(inputs, samples)
+    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
+
+
+def _run_centerfusion_row(m, shrink: bool):
+    import torch
+
+    from _detector_factory import make_batch
+    head = m.pts_bbox_head
+    if shrink:                  # narrower heads
+        head.head_channels = head.sec_head_channels = 32
+    model = build_model(m)
+    inputs, samples = make_batch(seed=1)
+    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])        # the configs' one frame
+    for s in samples:
+        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
+                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1))
+    model.train()
+    with torch.no_grad():
+        losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    assert 'loss_depth_sec' in losses and 'loss_velocity' in losses
+    model.eval()
+    with torch.no_grad():
+        preds = model.predict(inputs, samples)
+    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
 
 
 @pytest.mark.parametrize('path', ROWS, ids=lambda p: osp.basename(p))

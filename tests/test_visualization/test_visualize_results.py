@@ -31,7 +31,8 @@ from _info_factory import (PLATFORM2CAM_ROT, _drone_track, make_fake_data_root, 
                            scaled_intrinsics)
 
 SRC_W, SRC_H = 480, 270          # fake frames
-NET_H, NET_W = 192, 512          # the CPU config's test pipeline: width fitted, rows centred
+# the CPU config's test pipeline: width fitted, rows centred (cropped or padded)
+NET_H, NET_W = Config.fromfile(osp.join(REPO, CPU_CONFIG)).test_img_size
 BEV_RANGE, RES = (-20.0, 0.0, 20.0, 40.0), 0.05   # the dataset config's visualizer
 BEV_PX = 800
 NUM_SAMPLES = 3

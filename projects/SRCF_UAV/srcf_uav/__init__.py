@@ -11,6 +11,7 @@ from .engine import enable_cpu_distributed
 allow_mmengine_checkpoints()
 enable_cpu_distributed()
 
+from . import apis  # noqa: E402,F401
 from .datasets import *  # noqa: E402,F401,F403
 from .engine import *  # noqa: E402,F401,F403
 from .evaluation import *  # noqa: E402,F401,F403

@@ -117,7 +117,8 @@ def decoder_geometry(metas: Sequence[dict], device, num_images: Optional[int] = 
                 radar_origin=origin.reshape(B, 3).to(device))
 
 
-def _branch(embed_dims: int, out_dims: int, num_fcs: int, norm: bool) -> nn.Sequential:
+def mlp_branch(embed_dims: int, out_dims: int, num_fcs: int, norm: bool) -> nn.Sequential:
+    """A DETR prediction branch: num_fcs x (Linear [+ LayerNorm] + ReLU), then Linear."""
     layers = []
     for _ in range(num_fcs):
         layers.append(nn.Linear(embed_dims, embed_dims))
@@ -200,8 +201,8 @@ class SRCFUAVDecoderLayer(BaseModule):
             nn.Linear(embed_dims, ffn_hidden), nn.ReLU(inplace=True), nn.Dropout(ffn_drop),
             nn.Linear(ffn_hidden, embed_dims), nn.Dropout(ffn_drop))
         self.ffn_norm = nn.LayerNorm(embed_dims)
-        self.cls_branch = _branch(embed_dims, num_classes, num_cls_fcs, True)
-        self.reg_branch = _branch(embed_dims, code_size, num_reg_fcs, reg_norm)
+        self.cls_branch = mlp_branch(embed_dims, num_classes, num_cls_fcs, True)
+        self.reg_branch = mlp_branch(embed_dims, code_size, num_reg_fcs, reg_norm)
 
     def init_weights(self) -> None:
         super().init_weights()

@@ -36,7 +36,9 @@ class SRCFUAVHead(BaseModule):
     Args:
         num_classes (int): C.
         pc_range (sequence of 6 float): query-centre normalisation range.
-        query_init (dict): config of the query initialisation (``RadarImageQueryInit``).
+        query_init (dict or None): config of the query initialisation
+            (``RadarImageQueryInit``); None for a subclass whose ``forward`` makes its own
+            queries (``BEVFormerHead``: no proposals, no proposal loss).
         decoder (dict): config of the decoder (``SRCFUAVDecoder``).
         loss_cls (dict): classification loss (``mmdet.FocalLoss``, sigmoid).
         loss_bbox (dict): regression loss (``mmdet.L1Loss``).
@@ -61,7 +63,7 @@ class SRCFUAVHead(BaseModule):
     def __init__(self,
                  num_classes: int,
                  pc_range: Sequence[float],
-                 query_init: dict,
+                 query_init: Optional[dict],
                  decoder: dict,
                  loss_cls: dict = dict(type='mmdet.FocalLoss', use_sigmoid=True, gamma=2.0,
                                        alpha=0.25, loss_weight=2.0),
@@ -82,7 +84,7 @@ class SRCFUAVHead(BaseModule):
         self.metric_centre = metric_centre
         self.sync_cls_avg_factor = sync_cls_avg_factor
 
-        self.query_init = MODELS.build(query_init)
+        self.query_init = MODELS.build(query_init) if query_init is not None else None
         self.decoder = MODELS.build(decoder)
         self.loss_cls = MODELS.build(loss_cls)
         self.loss_bbox = MODELS.build(loss_bbox)

@@ -1,0 +1,168 @@
+"""RaCFormerHead through the SRCFUAV detector on generated batches (CPU config, reduced)."""
+import copy
+import os.path as osp
+
+import pytest
+import torch
+from _detector_factory import build_model, make_batch
+from mmengine.config import Config
+
+ROOT = osp.abspath(osp.join(osp.dirname(__file__), '..', '..'))
+CONFIG = osp.join(ROOT, 'configs', 'baselines', 'racformer-cpu_r18_4f_192x512_1e_uav.py')
+
+
+def small_cfg(dropout=True):
+    """The CPU config's model with 6 rays x 3 rings, 2 layers and 2 m BEV cells."""
+    model = copy.deepcopy(Config.fromfile(CONFIG).model)
+    head = model.pts_bbox_head
+    head.view_transform.bev_cell = model.radar_encoder.pillar_size = (2.0, 2.0)
+    head.query_init.num_rays, head.query_init.num_rings = 6, 3
+    head.decoder.num_layers = 2
+    head.decoder.ray_radius = [3.2, 1.2]
+    model.img_backbone.zero_init_residual = False   # gradients everywhere at step 0
+    if not dropout:
+        head.decoder.layer_cfg.dropout = head.decoder.layer_cfg.ffn_drop = 0.0
+    return model
+
+
+def with_dt(inputs, period=0.05, sweeps=4):
+    """The generated (x, y, z, rcs, v_r) points plus a dt channel (the config's radar_use_dim
+    6): point i in sweep i % 4, dt = -0.05 (i % 4) s."""
+    inputs['points'] = [torch.cat([p, -period * (torch.arange(len(p)) % sweeps)[:, None]], 1)
+                        for p in inputs['points']]
+    return inputs
+
+
+def test_builds_from_the_cpu_config():
+    model = build_model(Config.fromfile(CONFIG).model)
+    head = model.pts_bbox_head
+    assert type(model).__name__ == 'SRCFUAV'
+    assert type(model.radar_encoder).__name__ == 'RadarPillarBEVEncoder'
+    assert type(head).__name__ == 'RaCFormerHead' and head.query_init.num_queries == 60
+    assert type(head.assigner).__name__ == 'PolarHungarianAssigner3D'
+    assert head.decoder.num_layers == 3 and head.decoder.ray_radius == sorted(
+        head.decoder.ray_radius, reverse=True)
+    assert type(model.radar_encoder.temporal).__name__ == 'RadarConvGRU'
+
+
+def test_depth_targets_at_the_gt_centre_cell():
+    """A drone centred at (2.5, 5, 0.5) in the factory camera (fx = 80, c = (80, 32), 64 x
+    160): pixel (120, 24), stride 16 -> cell (1, 7); camera depth 5 m -> LID bin 9 of 32
+    over 1..45 m (edges 1 + i (i + 1) / 24: e_9 = 4.75, e_10 = 5.58)."""
+    model = build_model(small_cfg())
+    inputs, samples = make_batch(seed=0, num_samples=1, empty_radar=(), centre=(2.5, 5.0, 0.5))
+    feats, radar, metas = model.extract_feat(with_dt(inputs), samples)
+    out = model.pts_bbox_head(feats, radar, metas)
+    assert out['depth_logits'].shape == (1, 32, 4, 10) and out['depth_stride'] == (16.0, 16.0)
+    tgt = model.pts_bbox_head.depth_targets(out, metas, [s.gt_instances_3d for s in samples])
+    assert [int(t) for t in torch.stack(tgt, 1)[0]] == [0, 1, 7, 9]
+    assert out['bevs']['radar'].shape == out['bevs']['lss'].shape == (1, 64, 18, 36)
+
+
+def test_loss_predict_and_gradients():
+    model = build_model(small_cfg())
+    inputs, samples = make_batch(seed=0, empty_radar=(1,))   # sample 1: no radar point
+    with_dt(inputs)
+    model.train()
+    losses = model(inputs, samples, mode='loss')
+    assert {'loss_cls', 'loss_bbox', 'd0.loss_cls', 'd0.loss_bbox', 'loss_depth'} <= set(losses)
+    total = sum(v for k, v in losses.items() if 'loss' in k)
+    assert torch.isfinite(total)
+    total.backward()
+    missing = [n for n, p in model.named_parameters()
+               if p.requires_grad and (p.grad is None or not p.grad.abs().sum() > 0)]
+    assert not missing, missing
+    model.eval()
+    with torch.no_grad():
+        out = model(inputs, samples, mode='predict')
+        cls_scores, bbox_preds = model(inputs, samples, mode='tensor')
+    assert len(out) == 2 and out[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
+    assert len(cls_scores) == 2 and bbox_preds[-1].shape == (2, 18, 10)
+
+
+def test_without_radar_encoder():
+    cfg = small_cfg()
+    cfg.radar_encoder = None
+    model = build_model(cfg)
+    inputs, samples = make_batch(seed=2)
+    losses = model.loss(inputs, samples)
+    assert torch.isfinite(sum(losses.values()))
+
+
+@pytest.mark.slow
+def test_overfit_one_batch():
+    """2 tiny samples (48 x 128, one drone each, radar around it): 120 AdamW steps (lr
+    1e-3, x 0.1 for the last 30 %) bring the loss down > 10x and each sample's top-scored
+    box within 1 m of its GT centre (measured from seed 0 with the config's query
+    denoising: loss 42.8 -> 0.88, top boxes 18.2 / 22.8 m -> 0.09 / 0.07 m in ~40 s CPU
+    time on one thread; 150 steps: 0.05 / 0.07 m)."""
+    model = build_model(small_cfg(dropout=False), seed=0)
+    model.pts_bbox_head.bbox_coder.score_threshold = None
+    inputs, samples = make_batch(seed=1, h=48, w=128, empty_radar=())
+    with_dt(inputs)
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=0.0)
+    steps, hist = 120, []
+    model.train()
+    for step in range(steps):
+        if step == int(0.7 * steps):
+            for g in opt.param_groups:
+                g['lr'] = 1e-4
+        losses = model.loss(inputs, samples)
+        total = sum(v for k, v in losses.items() if 'loss' in k)
+        opt.zero_grad()
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
+        opt.step()
+        hist.append(float(total.detach()))
+    model.eval()
+    with torch.no_grad():
+        out = model.predict(inputs, samples)
+    errs = [float((o.pred_instances_3d.bboxes_3d.gravity_center[0]
+                   - s.gt_instances_3d.bboxes_3d.gravity_center[0]).norm())
+            for o, s in zip(out, samples)]
+    assert min(hist[-5:]) < hist[0] / 10, (hist[0], hist[-5:])
+    assert max(errs) < 1.0, errs
+
+
+def test_denoising_mask_queries_and_loss():
+    """2 groups of M = 2 slots (sample 0: 2 GTs, sample 1: 1 GT + padding) before Q = 3
+    matching queries: a group sees itself only, the matching queries see no DN query, the
+    padding slot is hidden from all but itself. The DN losses come per layer, train the
+    class embedding, and leave the matching queries' outputs unchanged (they cannot see
+    the DN queries)."""
+    from srcf_uav.models.racformer_head import RaCFormerHead
+    valid = torch.tensor([[True, True, True, True], [True, False, True, False]])
+    mask = RaCFormerHead.dn_attn_mask(valid, 2, 3)
+    assert mask.shape == (2, 7, 7)
+    expect0 = torch.tensor([[0, 0, 1, 1, 0, 0, 0], [0, 0, 1, 1, 0, 0, 0],
+                            [1, 1, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0, 0],
+                            [1, 1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 0, 0, 0],
+                            [1, 1, 1, 1, 0, 0, 0]], dtype=torch.bool)
+    assert torch.equal(mask[0], expect0)
+    assert mask[1, :, 1].tolist() == [True, False] + [True] * 5          # padding column
+    assert not mask[1].all(-1).any()
+
+    cfg = small_cfg(dropout=False)
+    model = build_model(cfg)
+    head = model.pts_bbox_head
+    assert head.denoising['num_groups'] == 10
+    inputs, samples = make_batch(seed=0, num_gt=2)
+    with_dt(inputs)
+    model.train()
+    feats, radar, metas = model.extract_feat(inputs, samples)
+    gts = [s.gt_instances_3d for s in samples]
+    dn = head.dn_queries(gts, feats[0].device)
+    assert dn['query_bbox'].shape == (2, 20, 10) and dn['valid'].all()
+    from srcf_uav.models.box_coding import query_centers
+    off = query_centers(dn['query_bbox'], head.pc_range) - query_centers(
+        dn['target'] / head.reg_scale, head.pc_range)
+    assert off.abs().max() <= 1.0 + 1e-4 and off.abs().max() > 0   # centre_noise 1 m
+    out = head(feats, radar, metas, dn)
+    plain = head(feats, radar, metas)
+    assert torch.allclose(out['bbox_preds'][-1], plain['bbox_preds'][-1], atol=1e-5)
+    losses = head.loss_by_feat(out, metas, gts)
+    assert {'dn0.loss_cls', 'dn0.loss_bbox', 'dn1.loss_cls', 'dn1.loss_bbox'} <= set(losses)
+    (losses['dn1.loss_cls'] + losses['dn1.loss_bbox']).backward()
+    assert head.dn_embed.weight.grad.abs().sum() > 0
+    model.eval()
+    assert not any(k.startswith('dn') for k in head.loss(feats, radar, metas, gts))
