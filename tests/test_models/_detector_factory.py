@@ -5,6 +5,7 @@ V = 4 frames x 1 camera (key first, 0.1 s apart), a drone drawn as a bright squa
 its box centre projects (moved back in time by its velocity for the history frames), and
 radar points (x, y, z, rcs, v_r) around the drone (or none).
 """
+import contextlib
 import copy
 
 import numpy as np
@@ -118,9 +119,11 @@ def small_model_cfg(**head_overrides):
 
 def build_model(model_cfg=None, seed=0):
     import logging
+
+    from mmdet3d.registry import MODELS
     from mmengine.logging import MMLogger
     from mmengine.registry import init_default_scope
-    from mmdet3d.registry import MODELS
+
     import srcf_uav.models  # noqa: F401
     init_default_scope('mmdet3d')
     torch.manual_seed(seed)
@@ -133,3 +136,42 @@ def build_model(model_cfg=None, seed=0):
     finally:
         logger.setLevel(level)
     return model
+
+
+def train_steps(model, inputs, samples, steps, lr, decay_at=None, context=None, on_step=None):
+    """AdamW steps on one batch (lr x 0.1 from ``decay_at`` x steps); ``context(model)``
+    (e.g. an optim wrapper's ``optim_context``) wraps each forward; ``on_step(losses)``
+    sees each step's loss dict. Returns the total loss per step."""
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
+    model.train()
+    hist = []
+    for step in range(steps):
+        if decay_at is not None and step == int(decay_at * steps):
+            for group in opt.param_groups:       # settle: lr x 0.1 for the last steps
+                group['lr'] = lr * 0.1
+        with (context(model) if context is not None else contextlib.nullcontext()):
+            losses = model.loss(inputs, samples)
+        total = sum(v for k, v in losses.items() if 'loss' in k)
+        opt.zero_grad()
+        total.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
+        opt.step()
+        hist.append(float(total.detach()))
+        if on_step is not None:
+            on_step(losses)
+    return hist
+
+
+def top_box_errors(model, inputs, samples):
+    """Centre distance (m) of each sample's top-scored box to its GT's."""
+    model.eval()
+    with torch.no_grad():
+        out = model.predict(inputs, samples)
+    model.train()
+    errs = []
+    for o, s in zip(out, samples):
+        p = o.pred_instances_3d
+        assert len(p.scores_3d) > 0
+        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
+        errs.append(float((p.bboxes_3d.gravity_center[0] - gt).norm()))
+    return errs

@@ -3,7 +3,8 @@ and SRCFUAV end to end (CPU config, reduced)."""
 import numpy as np
 import pytest
 import torch
-from _detector_factory import PLATFORM2CAM_ROT, build_model, camera, make_batch
+from _detector_factory import (PLATFORM2CAM_ROT, build_model, camera, make_batch, top_box_errors,
+                               train_steps)
 from mmengine.config import Config
 
 BEV_CPU_CONFIG = 'configs/baselines/bevformer-cpu_r18_3f_192x512_1e_uav.py'
@@ -297,38 +298,6 @@ def test_decoder_refines_from_the_detached_previous_centre():
 
 
 # ----------------------------------------------------------------------------- slow
-def _train(model, inputs, samples, steps, lr, decay_at=None):
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
-    model.train()
-    hist = []
-    for step in range(steps):
-        if decay_at is not None and step == int(decay_at * steps):
-            for group in opt.param_groups:
-                group['lr'] = lr * 0.1
-        losses = model.loss(inputs, samples)
-        total = sum(losses.values())
-        opt.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
-        opt.step()
-        hist.append(float(total.detach()))
-    return hist
-
-
-def _top_box_errors(model, inputs, samples):
-    model.eval()
-    with torch.no_grad():
-        out = model.predict(inputs, samples)
-    model.train()
-    errs = []
-    for o, s in zip(out, samples):
-        p = o.pred_instances_3d
-        assert len(p.scores_3d) > 0
-        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
-        errs.append(float((p.bboxes_3d.gravity_center[0] - gt).norm()))
-    return errs
-
-
 @pytest.mark.slow
 def test_overfit_one_batch():
     """SRCFUAV + BEVFormer head (3 frames, 9 x 18 BEV, 1 encoder layer to stay in the slow
@@ -342,9 +311,9 @@ def test_overfit_one_batch():
     model = build_model(cfg, seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None
     inputs, samples = make_batch_frames(seed=1, h=32, w=96, empty_radar=())
-    before = _top_box_errors(model, inputs, samples)
-    hist = _train(model, inputs, samples, steps=100, lr=1e-3, decay_at=0.7)
-    after = _top_box_errors(model, inputs, samples)
+    before = top_box_errors(model, inputs, samples)
+    hist = train_steps(model, inputs, samples, steps=100, lr=1e-3, decay_at=0.7)
+    after = top_box_errors(model, inputs, samples)
     assert min(before) > 3.0, before
     assert max(after) < 1.0, (before, after)
     assert min(hist[-5:]) < 0.3 * hist[0], hist

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from _detector_factory import build_model, camera, make_batch
+from _detector_factory import build_model, camera, make_batch, top_box_errors, train_steps
 from mmdet3d.structures import LiDARInstance3DBoxes
 from mmengine.config import Config
 from mmengine.structures import InstanceData
@@ -232,26 +232,7 @@ def test_overfit_one_batch():
     torch.manual_seed(0)
     model = _cf_model(circle_nms=True, depth_init=20.0)   # the configs' NMS and depth prior
     inputs, samples = _key_frame_only(*make_batch(seed=1, h=32, w=96, empty_radar=(1,)))
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=0.0)
-    model.train()
-    hist = []
-    steps = 100
-    for step in range(steps):
-        if step == int(0.7 * steps):
-            for g in opt.param_groups:
-                g['lr'] *= 0.1
-        losses = model.loss(inputs, samples)
-        total = sum(losses.values())
-        opt.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
-        opt.step()
-        hist.append(float(total.detach()))
+    hist = train_steps(model, inputs, samples, steps=100, lr=1e-3, decay_at=0.7)
     assert min(hist[-5:]) < hist[0] / 5, (hist[0], hist[-5:])
-    model.eval()
-    with torch.no_grad():
-        out = model.predict(inputs, samples)
-    errs = [float((o.pred_instances_3d.bboxes_3d.gravity_center[0]
-                   - s.gt_instances_3d.bboxes_3d.gravity_center[0]).norm())
-            for o, s in zip(out, samples)]
+    errs = top_box_errors(model, inputs, samples)
     assert max(errs) < 1.0, (errs, hist[0], hist[-5:])

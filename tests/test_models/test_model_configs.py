@@ -199,9 +199,6 @@ ROWS = sorted(glob.glob(osp.join(ROOT, 'configs', 'ablations', '*.py'))
 
 
 def _run_row(path, shrink: bool):
-    import torch
-
-    from _detector_factory import make_batch
     cfg = Config.fromfile(path)
     m = cfg.model
     m.img_backbone.update(depth=18, init_cfg=None)
@@ -222,16 +219,7 @@ def _run_row(path, shrink: bool):
         qi_cfg.num_radar //= 10
         qi_cfg.num_proposal = (qi_cfg.num_proposal // 10 // depths) * depths
         m.pts_bbox_head.decoder.num_layers = 2
-    model = build_model(m)
-    inputs, samples = make_batch(seed=1)
-    model.train()
-    with torch.no_grad():
-        losses = model.loss(inputs, samples)
-    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
-    model.eval()
-    with torch.no_grad():
-        preds = model.predict(inputs, samples)
-    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
+    model, losses = _loss_and_predict(m)
     qi = model.pts_bbox_head.query_init
     # every SRCF-UAV row keeps the proposal head and its 2D auxiliary loss, also the init
     # rows without proposal queries (only the initialisation differs); SparseBEV has none
@@ -245,34 +233,50 @@ def _run_row(path, shrink: bool):
         assert type(layer.fusion).__name__ == fusion.type
 
 
-def _run_bevformer_row(m, shrink: bool):
+def _loss_and_predict(m, inputs=None, samples=None):
+    """Build ``m``, run ``loss`` (finite) and ``predict`` (2 samples, 9-d boxes) on the
+    generated batch (or the one given); returns the model and the losses."""
     import torch
 
     from _detector_factory import make_batch
+    if inputs is None:
+        inputs, samples = make_batch(seed=1)
+    model = build_model(m)
+    model.train()
+    with torch.no_grad():
+        losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    model.eval()
+    with torch.no_grad():
+        preds = model.predict(inputs, samples)
+    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
+    return model, losses
+
+
+def _one_frame_batch():
+    """The generated batch cut to its key frame (the one-frame configs)."""
+    from _detector_factory import make_batch
+    inputs, samples = make_batch(seed=1)
+    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])
+    for s in samples:
+        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
+                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1))
+    return inputs, samples
+
+
+def _run_bevformer_row(m, shrink: bool):
     head = m.pts_bbox_head
     if shrink:
         head.decoder.num_query //= 10
         head.decoder.num_layers = head.encoder.num_layers = 2
         head.encoder.bev_h //= 4
         head.encoder.bev_w //= 4
-    model = build_model(m)
-    inputs, samples = make_batch(seed=1)
-    model.train()
-    with torch.no_grad():
-        losses = model.loss(inputs, samples)
-    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    _, losses = _loss_and_predict(m)
     assert not any(k.startswith('proposal') for k in losses)       # no proposal network
     assert f'd{head.decoder.num_layers - 2}.loss_cls' in losses
-    model.eval()
-    with torch.no_grad():
-        preds = model.predict(inputs, samples)
-    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
 
 
 def _run_rcm_fusion_row(m, shrink: bool):
-    import torch
-
-    from _detector_factory import make_batch
     head = m.pts_bbox_head
     if shrink:      # a tenth of the queries / refined boxes, 2 decoder layers, 1/4 the BEV
         head.decoder.num_query //= 10
@@ -280,21 +284,8 @@ def _run_rcm_fusion_row(m, shrink: bool):
         head.decoder.num_layers = 2
         head.encoder.bev_h //= 4
         head.encoder.bev_w //= 4
-    model = build_model(m)
-    inputs, samples = make_batch(seed=1)
-    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])        # the configs' one frame
-    for s in samples:
-        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
-                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1))
-    model.train()
-    with torch.no_grad():
-        losses = model.loss(inputs, samples)
-    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    _, losses = _loss_and_predict(m, *_one_frame_batch())
     assert 'refine.loss_bbox' in losses and not any(k.startswith('proposal') for k in losses)
-    model.eval()
-    with torch.no_grad():
-        preds = model.predict(inputs, samples)
-    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
 
 
 def _run_racformer_row(m, shrink: bool):
@@ -308,44 +299,20 @@ def _run_racformer_row(m, shrink: bool):
         head.decoder.ray_radius = head.decoder.ray_radius[:2]
         head.view_transform.num_depth_bins //= 2
         head.view_transform.bev_cell = m.radar_encoder.pillar_size = (2.0, 2.0)
-    model = build_model(m)
     inputs, samples = make_batch(seed=1)
     # the configs' radar_use_dim 6: a dt channel (4 sweeps, 0.05 s apart)
     inputs['points'] = [torch.cat([p, -0.05 * (torch.arange(len(p)) % 4)[:, None]], 1)
                         for p in inputs['points']]
-    model.train()
-    with torch.no_grad():
-        losses = model.loss(inputs, samples)
-    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    _, losses = _loss_and_predict(m, inputs, samples)
     assert 'loss_depth' in losses and not any(k.startswith('proposal') for k in losses)
-    model.eval()
-    with torch.no_grad():
-        preds = model.predict(inputs, samples)
-    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
 
 
 def _run_centerfusion_row(m, shrink: bool):
-    import torch
-
-    from _detector_factory import make_batch
     head = m.pts_bbox_head
     if shrink:                  # narrower heads
         head.head_channels = head.sec_head_channels = 32
-    model = build_model(m)
-    inputs, samples = make_batch(seed=1)
-    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])        # the configs' one frame
-    for s in samples:
-        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
-                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1))
-    model.train()
-    with torch.no_grad():
-        losses = model.loss(inputs, samples)
-    assert all(torch.isfinite(v).all() for k, v in losses.items() if 'loss' in k)
+    _, losses = _loss_and_predict(m, *_one_frame_batch())
     assert 'loss_depth_sec' in losses and 'loss_velocity' in losses
-    model.eval()
-    with torch.no_grad():
-        preds = model.predict(inputs, samples)
-    assert len(preds) == 2 and preds[0].pred_instances_3d.bboxes_3d.tensor.shape[-1] == 9
 
 
 @pytest.mark.parametrize('path', ROWS, ids=lambda p: osp.basename(p))

@@ -4,7 +4,7 @@ import os.path as osp
 
 import pytest
 import torch
-from _detector_factory import build_model, make_batch
+from _detector_factory import build_model, make_batch, top_box_errors, train_steps
 from mmengine.config import Config
 
 ROOT = osp.abspath(osp.join(osp.dirname(__file__), '..', '..'))
@@ -100,26 +100,8 @@ def test_overfit_one_batch():
     model.pts_bbox_head.bbox_coder.score_threshold = None
     inputs, samples = make_batch(seed=1, h=48, w=128, empty_radar=())
     with_dt(inputs)
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=0.0)
-    steps, hist = 120, []
-    model.train()
-    for step in range(steps):
-        if step == int(0.7 * steps):
-            for g in opt.param_groups:
-                g['lr'] = 1e-4
-        losses = model.loss(inputs, samples)
-        total = sum(v for k, v in losses.items() if 'loss' in k)
-        opt.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
-        opt.step()
-        hist.append(float(total.detach()))
-    model.eval()
-    with torch.no_grad():
-        out = model.predict(inputs, samples)
-    errs = [float((o.pred_instances_3d.bboxes_3d.gravity_center[0]
-                   - s.gt_instances_3d.bboxes_3d.gravity_center[0]).norm())
-            for o, s in zip(out, samples)]
+    hist = train_steps(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.7)
+    errs = top_box_errors(model, inputs, samples)
     assert min(hist[-5:]) < hist[0] / 10, (hist[0], hist[-5:])
     assert max(errs) < 1.0, errs
 

@@ -3,7 +3,7 @@ refined boxes hand-checked, loss / predict / gradients end to end through SRCFUA
 generated batch cut to one frame, and (slow) overfitting one batch."""
 import pytest
 import torch
-from _detector_factory import build_model, make_batch
+from _detector_factory import build_model, make_batch, top_box_errors, train_steps
 from mmengine.config import Config
 from mmengine.structures import InstanceData
 
@@ -162,30 +162,11 @@ def test_overfit_one_batch():
     model = build_model(small_rcm_cfg(dropout=0.0), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None
     inputs, samples = one_frame_batch(seed=1, h=32, w=96, empty_radar=())
-    opt = torch.optim.AdamW(model.parameters(), lr=1e-3, weight_decay=0.0)
-    model.train()
-    hist, refine = [], []
-    steps = 80
-    for step in range(steps):
-        if step == int(0.7 * steps):
-            for group in opt.param_groups:
-                group['lr'] = 1e-4
-        losses = model.loss(inputs, samples)
-        total = sum(losses.values())
-        opt.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
-        opt.step()
-        hist.append(float(total.detach()))
-        refine.append(float(losses['refine.loss_bbox'].detach()))
-    model.eval()
-    with torch.no_grad():
-        out = model.predict(inputs, samples)
-    errs = []
-    for o, s in zip(out, samples):
-        p = o.pred_instances_3d
-        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
-        errs.append(float((p.bboxes_3d.gravity_center[p.scores_3d.argmax()] - gt).norm()))
+    refine = []
+    hist = train_steps(model, inputs, samples, steps=80, lr=1e-3, decay_at=0.7,
+                       on_step=lambda losses: refine.append(
+                           float(losses['refine.loss_bbox'].detach())))
+    errs = top_box_errors(model, inputs, samples)
     assert max(errs) < 1.0, (errs, hist[::10])
     assert min(hist[-5:]) < 0.3 * hist[0], hist[::10]
     assert max(refine[:10]) > 0 and min(refine[-5:]) < 0.5 * max(refine[:10]), refine[::10]

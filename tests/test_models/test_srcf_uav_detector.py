@@ -1,11 +1,10 @@
 """SRCFUAV end to end on generated batches (CPU config, reduced)."""
-import contextlib
 
 import pytest
 import torch
+from _detector_factory import (CPU_CONFIG, build_model, make_batch, small_model_cfg, top_box_errors,
+                               train_steps)
 from mmdet3d.structures import Det3DDataSample
-
-from _detector_factory import (CPU_CONFIG, build_model, make_batch, small_model_cfg)
 
 
 def test_builds_from_cpu_config():
@@ -94,42 +93,6 @@ def _no_dropout(cfg):
     return cfg
 
 
-def _train(model, inputs, samples, steps, lr, decay_at=None, context=None):
-    """AdamW steps on one batch; ``context(model)`` (e.g. an optim wrapper's
-    ``optim_context``) wraps each forward. Returns the total loss per step."""
-    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=0.0)
-    model.train()
-    hist = []
-    for step in range(steps):
-        if decay_at is not None and step == int(decay_at * steps):
-            for group in opt.param_groups:       # settle: lr x 0.1 for the last steps
-                group['lr'] = lr * 0.1
-        with (context(model) if context is not None else contextlib.nullcontext()):
-            losses = model.loss(inputs, samples)
-        total = sum(v for k, v in losses.items() if 'loss' in k)
-        opt.zero_grad()
-        total.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 35)
-        opt.step()
-        hist.append(float(total.detach()))
-    return hist
-
-
-def _top_box_errors(model, inputs, samples):
-    """Centre distance (m) of each sample's top-scored box to its GT's."""
-    model.eval()
-    with torch.no_grad():
-        out = model.predict(inputs, samples)
-    model.train()
-    errs = []
-    for o, s in zip(out, samples):
-        p = o.pred_instances_3d
-        assert len(p.scores_3d) > 0
-        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
-        errs.append(float((p.bboxes_3d.gravity_center[0] - gt).norm()))
-    return errs
-
-
 def test_learns_to_place_boxes():
     """Fast learning check (default run, ~30 s): from seed 0, 120 AdamW steps on 2 tiny
     samples (32 x 96 images, one drone each, radar around it) bring the top-scored box of
@@ -141,9 +104,9 @@ def test_learns_to_place_boxes():
     model = build_model(_no_dropout(small_model_cfg()), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None    # the top box, whatever it scores
     inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())
-    before = _top_box_errors(model, inputs, samples)
-    hist = _train(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.6)
-    after = _top_box_errors(model, inputs, samples)
+    before = top_box_errors(model, inputs, samples)
+    hist = train_steps(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.6)
+    after = top_box_errors(model, inputs, samples)
     assert min(before) > 5.0, before                        # not placed by initialisation
     assert max(after) < 1.0, (before, after)
     assert min(hist[-5:]) < 0.3 * hist[0], hist
@@ -156,7 +119,7 @@ def test_overfit_four_samples():
     torch.manual_seed(0)
     model = build_model(_no_dropout(small_model_cfg()))
     inputs, samples = make_batch(seed=1, num_samples=4, empty_radar=(3,), h=48, w=128)
-    hist = _train(model, inputs, samples, steps=300, lr=1e-3, decay_at=0.7)
+    hist = train_steps(model, inputs, samples, steps=300, lr=1e-3, decay_at=0.7)
     assert min(hist[-10:]) < hist[0] / 10, (hist[0], hist[-10:])
-    errs = _top_box_errors(model, inputs, samples)
+    errs = top_box_errors(model, inputs, samples)
     assert max(errs) < 0.5, errs

@@ -28,7 +28,7 @@ from mmdet3d.registry import MODELS
 from mmengine.structures import InstanceData
 from torch import Tensor, nn
 
-from .box_coding import lidar_to_query
+from .box_coding import COS, QUERY_DIM, lidar_to_query
 from .ray_utils import project_points
 from .srcf_uav_head import SRCFUAVHead
 
@@ -72,13 +72,13 @@ class RaCFormerHead(SRCFUAVHead):
             boxes = boxes.tensor if hasattr(boxes, 'tensor') else boxes
             boxes = boxes.to(device=device, dtype=torch.float32)
             q10.append(lidar_to_query(boxes, self.pc_range) if len(boxes)
-                       else boxes.new_zeros(0, 10))
+                       else boxes.new_zeros(0, QUERY_DIM))
         M = max(q.shape[0] for q in q10)
         if M == 0:
             return None
         B = len(q10)
-        clean = torch.zeros(B, M, 10, device=device)
-        clean[..., 7] = 1.0                                   # cos of a padding slot
+        clean = torch.zeros(B, M, QUERY_DIM, device=device)
+        clean[..., COS] = 1.0                                 # a padding slot's yaw 0
         labels = torch.zeros(B, M, dtype=torch.long, device=device)
         valid = torch.zeros(B, M, dtype=torch.bool, device=device)
         for b, (q, gt) in enumerate(zip(q10, batch_gt_instances_3d)):
@@ -170,7 +170,7 @@ class RaCFormerHead(SRCFUAVHead):
             pred = self._to_reg(b.float().reshape(-1, b.shape[-1]))
             losses[f'dn{i}.loss_cls'] = self.loss_cls(c, labels, valid.float(),
                                                       avg_factor=num)
-            losses[f'dn{i}.loss_bbox'] = self.loss_bbox(pred, dn['target'].reshape(-1, 10),
+            losses[f'dn{i}.loss_bbox'] = self.loss_bbox(pred, dn['target'].reshape(-1, QUERY_DIM),
                                                         weights, avg_factor=num)
         return losses
 
