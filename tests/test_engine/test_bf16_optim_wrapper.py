@@ -10,8 +10,9 @@ from mmdet3d.registry import OPTIM_WRAPPERS
 from srcf_uav.engine import UAVBf16OptimWrapper, bf16_optim_wrapper, cpu_has_bf16
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test_models'))
-from _detector_factory import build_model, make_batch, small_model_cfg  # noqa: E402
-from test_srcf_uav_detector import _no_dropout, _top_box_errors, _train  # noqa: E402
+from _detector_factory import (build_model, make_batch, small_model_cfg,  # noqa: E402
+                               top_box_errors, train_steps)
+from test_srcf_uav_detector import _no_dropout  # noqa: E402
 
 needs_bf16 = pytest.mark.skipif(not cpu_has_bf16(), reason='no native bf16 on this CPU')
 
@@ -62,8 +63,8 @@ def test_detector_learns_to_place_boxes_in_bf16():
     model.pts_bbox_head.bbox_coder.score_threshold = None
     inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())
     wrapper = _wrapper(model)
-    hist = _train(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.6,
-                  context=wrapper.optim_context)
-    errs = _top_box_errors(model, inputs, samples)
+    hist = train_steps(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.6,
+                       context=wrapper.optim_context)
+    errs = top_box_errors(model, inputs, samples)
     assert max(errs) < 1.0, errs
     assert min(hist[-5:]) < 0.3 * hist[0], hist
