@@ -29,7 +29,7 @@ from mmengine.structures import InstanceData
 from torch import Tensor, nn
 
 from .bevformer_head import BEVFormerHead
-from .box_coding import lidar_to_query
+from .box_coding import QUERY_DIM, lidar_to_query
 from .instance_level_fusion import REFINED
 from .srcf_uav_decoder import decoder_geometry
 
@@ -64,7 +64,7 @@ class RCMFusionHead(BEVFormerHead):
         self.radar_proj = nn.Identity() if radar_channels in (None, C) \
             else nn.Linear(radar_channels, C)
         self.loss_refine = MODELS.build(loss_refine)
-        mask = torch.zeros(10)
+        mask = torch.zeros(QUERY_DIM)
         mask[list(REFINED)] = 1.0
         self.register_buffer('refine_mask', mask, persistent=False)
 
