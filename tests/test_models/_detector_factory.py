@@ -102,6 +102,18 @@ def make_batch(seed=0, num_samples=2, empty_radar=(1,), **kw):
     return dict(imgs=torch.stack(imgs), points=points), samples
 
 
+def key_frame_batch(**kw):
+    """``make_batch(**kw)`` cut to its key frame (the one-frame configs' ``num_frames=1``)."""
+    inputs, samples = make_batch(**kw)
+    inputs = dict(inputs, imgs=inputs['imgs'][:, :1].contiguous())
+    for s in samples:
+        meta = s.metainfo
+        s.set_metainfo(dict(lidar2img=meta['lidar2img'][:1],
+                            img_timestamp=meta['img_timestamp'][:1], num_views=1,
+                            num_frames=1))
+    return inputs, samples
+
+
 def small_model_cfg(**head_overrides):
     """The CPU config's model, smaller still (queries, layers) for fast tests."""
     cfg = Config.fromfile(CPU_CONFIG)

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 import torch
-from _detector_factory import build_model, camera, make_batch, top_box_errors, train_steps
+from _detector_factory import (build_model, camera, key_frame_batch, make_batch, top_box_errors,
+                               train_steps)
 from mmdet3d.structures import LiDARInstance3DBoxes
 from mmengine.config import Config
 from mmengine.structures import InstanceData
@@ -158,19 +159,9 @@ def _cf_model(circle_nms=False, **head_kw):
     return build_model(m)
 
 
-def _key_frame_only(inputs, samples):
-    """The factory's 4-frame batch cut to the key frame (the configs' num_frames = 1)."""
-    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])
-    for s in samples:
-        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
-                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1,
-                            num_frames=1))
-    return inputs, samples
-
-
 def test_loss_predict_and_gradients_through_srcfuav():
     model = _cf_model()
-    inputs, samples = _key_frame_only(*make_batch(seed=0, empty_radar=(1,)))
+    inputs, samples = key_frame_batch(seed=0, empty_radar=(1,))
     assert inputs['imgs'].shape[1] == 1
     head = model.pts_bbox_head
     seen = []
@@ -231,7 +222,7 @@ def test_overfit_one_batch():
     (measured: total 17.9 -> 0.38, centre errors 0.03 / 0.17 m; ~50 s on one thread)."""
     torch.manual_seed(0)
     model = _cf_model(circle_nms=True, depth_init=20.0)   # the configs' NMS and depth prior
-    inputs, samples = _key_frame_only(*make_batch(seed=1, h=32, w=96, empty_radar=(1,)))
+    inputs, samples = key_frame_batch(seed=1, h=32, w=96, empty_radar=(1,))
     hist = train_steps(model, inputs, samples, steps=100, lr=1e-3, decay_at=0.7)
     assert min(hist[-5:]) < hist[0] / 5, (hist[0], hist[-5:])
     errs = top_box_errors(model, inputs, samples)

@@ -5,7 +5,7 @@ import os.path as osp
 import pytest
 from mmengine.config import Config
 
-from _detector_factory import build_model
+from _detector_factory import build_model, key_frame_batch
 
 ROOT = osp.abspath(osp.join(osp.dirname(__file__), '..', '..'))
 CONFIGS = sorted(glob.glob(osp.join(ROOT, 'configs', 'srcf_uav', '*.py'))
@@ -253,17 +253,6 @@ def _loss_and_predict(m, inputs=None, samples=None):
     return model, losses
 
 
-def _one_frame_batch():
-    """The generated batch cut to its key frame (the one-frame configs)."""
-    from _detector_factory import make_batch
-    inputs, samples = make_batch(seed=1)
-    inputs = dict(inputs, imgs=inputs['imgs'][:, :1])
-    for s in samples:
-        s.set_metainfo(dict(lidar2img=s.metainfo['lidar2img'][:1],
-                            img_timestamp=s.metainfo['img_timestamp'][:1], num_views=1))
-    return inputs, samples
-
-
 def _run_bevformer_row(m, shrink: bool):
     head = m.pts_bbox_head
     if shrink:
@@ -284,7 +273,7 @@ def _run_rcm_fusion_row(m, shrink: bool):
         head.decoder.num_layers = 2
         head.encoder.bev_h //= 4
         head.encoder.bev_w //= 4
-    _, losses = _loss_and_predict(m, *_one_frame_batch())
+    _, losses = _loss_and_predict(m, *key_frame_batch(seed=1))
     assert 'refine.loss_bbox' in losses and not any(k.startswith('proposal') for k in losses)
 
 
@@ -311,7 +300,7 @@ def _run_centerfusion_row(m, shrink: bool):
     head = m.pts_bbox_head
     if shrink:                  # narrower heads
         head.head_channels = head.sec_head_channels = 32
-    _, losses = _loss_and_predict(m, *_one_frame_batch())
+    _, losses = _loss_and_predict(m, *key_frame_batch(seed=1))
     assert 'loss_depth_sec' in losses and 'loss_velocity' in losses
 
 

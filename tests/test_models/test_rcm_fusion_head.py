@@ -3,7 +3,7 @@ refined boxes hand-checked, loss / predict / gradients end to end through SRCFUA
 generated batch cut to one frame, and (slow) overfitting one batch."""
 import pytest
 import torch
-from _detector_factory import build_model, make_batch, top_box_errors, train_steps
+from _detector_factory import build_model, key_frame_batch, top_box_errors, train_steps
 from mmengine.config import Config
 from mmengine.structures import InstanceData
 
@@ -22,18 +22,6 @@ def small_rcm_cfg(dropout=None, num_query=30):
         head.encoder.layer_cfg.update(dropout=dropout, ffn_drop=dropout)
         head.decoder.update(dropout=dropout, ffn_drop=dropout)
     return model
-
-
-def one_frame_batch(**kw):
-    """``make_batch`` cut to its key frame (the configs' one frame)."""
-    inputs, samples = make_batch(**kw)
-    inputs['imgs'] = inputs['imgs'][:, :1].contiguous()
-    for s in samples:
-        meta = s.metainfo
-        s.set_metainfo(dict(lidar2img=meta['lidar2img'][:1],
-                            img_timestamp=meta['img_timestamp'][:1], num_views=1,
-                            num_frames=1))
-    return inputs, samples
 
 
 def _off_symmetric_init(model):
@@ -110,7 +98,7 @@ def test_loss_predict_and_gradients_end_to_end():
     cfg.img_backbone.zero_init_residual = False
     model = build_model(cfg)
     _off_symmetric_init(model)
-    inputs, samples = one_frame_batch(seed=0)
+    inputs, samples = key_frame_batch(seed=0)
     model.train()
     out_holder = {}
     h = model.pts_bbox_head.refine.register_forward_hook(
@@ -139,7 +127,7 @@ def test_loss_predict_and_gradients_end_to_end():
 
 def test_radar_bev_reaches_the_bev():
     model = build_model(small_rcm_cfg())
-    inputs, samples = one_frame_batch(seed=2, empty_radar=())
+    inputs, samples = key_frame_batch(seed=2, empty_radar=())
     model.eval()
     with torch.no_grad():
         mlvl, radar, metas = model.extract_feat(inputs, samples)
@@ -161,7 +149,7 @@ def test_overfit_one_batch():
     shared cores."""
     model = build_model(small_rcm_cfg(dropout=0.0), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None
-    inputs, samples = one_frame_batch(seed=1, h=32, w=96, empty_radar=())
+    inputs, samples = key_frame_batch(seed=1, h=32, w=96, empty_radar=())
     refine = []
     hist = train_steps(model, inputs, samples, steps=80, lr=1e-3, decay_at=0.7,
                        on_step=lambda losses: refine.append(
