@@ -3,7 +3,8 @@
 _base_ = ['../srcf_uav/srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 model = dict(pts_bbox_head=dict(decoder=dict(layer_cfg=dict(
-    fusion=dict(_delete_=True, type='RadarCrossAttentionFusion', embed_dims=256,
+    fusion=dict(_delete_=True, type='RadarCrossAttentionFusion',
+                embed_dims={{_base_.embed_dims}},
                 num_heads=8, dropout=0.1, pc_range={{_base_.point_cloud_range}})))))
 
 _table_row = dict(method='SRCF-UAV-tiny Conventional cross attention (T.VI)',

@@ -19,6 +19,16 @@ embed_dims = 128
 num_levels = 3
 num_heads = 4
 point_cloud_range = {{_base_.point_cloud_range}}
+# Q = 60 queries: 40 uniform + 10 radar + 1 proposal x 10 depths; the ablation rows
+# (configs/ablations/srcf-uav-cpu-*) keep Q and give a dropped source's share to uniform
+num_queries = 60
+num_radar = 10
+num_proposals = 1
+num_proposal_depths = 10
+num_proposal = num_proposals * num_proposal_depths
+num_uniform = num_queries - num_radar - num_proposal
+num_uniform_wo_radar = num_queries - num_proposal
+num_uniform_wo_proposal = num_queries - num_radar
 
 # GroupNorm in the backbone: the same normalisation for the key frame (trained) and the
 # history frames (no_grad, eval mode) and at test time, where BatchNorm used batch
@@ -35,11 +45,12 @@ model = dict(
     radar_encoder=dict(embed_dims=embed_dims, hidden_dims=[32, 64]),
     pts_bbox_head=dict(
         query_init=dict(
-            num_uniform=40, num_radar=10, num_proposal=1 * 10,
-            proposal_depths=dict(depth_min=3.0, depth_max=40.0, num_depths=10),
+            num_uniform=num_uniform, num_radar=num_radar, num_proposal=num_proposal,
+            proposal_depths=dict(depth_min=3.0, depth_max=40.0,
+                                 num_depths=num_proposal_depths),
             embed_dims=embed_dims,
-            proposal_head=dict(num_proposals=1, head=dict(in_channels=embed_dims,
-                                                          feat_channels=32))),
+            proposal_head=dict(num_proposals=num_proposals,
+                               head=dict(in_channels=embed_dims, feat_channels=32))),
         decoder=dict(
             num_layers=3,
             layer_cfg=dict(

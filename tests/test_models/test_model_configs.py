@@ -145,7 +145,7 @@ def test_config_parses(path):
         assert q == 1.5 * (sq.num_uniform + sq.num_radar + sq.num_proposal)
     elif name.startswith('sparsebev'):
         assert q == 900                        # SparseBEV's published query count
-    elif 'tiny' in name or 'small' in name:
+    elif 'tiny' in name or 'small' in name or name.startswith('srcf-uav-cpu'):
         # every SRCF-UAV row (full model and each ablation) keeps the same Q
         assert q == cfg.num_queries and qi.num_radar in (0, cfg.num_radar)
     if 'tiny' in name and 'cpu' not in name:

@@ -54,6 +54,19 @@ def test_decode_round_trip():
     assert torch.allclose(out['bboxes'].tensor, boxes, atol=1e-4)
 
 
+def test_bf16_head_outputs_decode_in_fp32():
+    """The bf16 inference mode hands bf16 logits / boxes to the coder: scores come out
+    fp32 (the metric converts them to numpy) and in the order of the logits. The two
+    logits below are adjacent bf16 values whose sigmoids round to one bf16 value."""
+    logits = torch.tensor([[2.015625], [2.03125], [-1.0]], dtype=torch.bfloat16)
+    assert logits[0] != logits[1] and logits[0].sigmoid() == logits[1].sigmoid()
+    q = lidar_to_query(_boxes(3), PC_RANGE).to(torch.bfloat16)
+    out = _coder(max_num=3).decode(logits, q)
+    assert out['scores'].dtype == out['bboxes'].tensor.dtype == torch.float32
+    assert out['query_index'].tolist() == [1, 0, 2]
+    assert torch.allclose(out['scores'], logits.float().sigmoid().flatten()[[1, 0, 2]])
+
+
 def test_post_center_range_and_batch():
     boxes = _boxes(4)
     boxes[0, 0] = 30.0                 # outside x < 25

@@ -5,6 +5,7 @@ import torch
 from _detector_factory import (CPU_CONFIG, build_model, make_batch, small_model_cfg, top_box_errors,
                                train_steps)
 from mmdet3d.structures import Det3DDataSample
+from mmengine.runner.amp import autocast
 
 
 def test_builds_from_cpu_config():
@@ -97,10 +98,11 @@ def test_learns_to_place_boxes():
     """Fast learning check (default run, ~30 s): from seed 0, 120 AdamW steps on 2 tiny
     samples (32 x 96 images, one drone each, radar around it) bring the top-scored box of
     each sample from 33 / 32 m to within 1 m of its GT centre (measured with the CPU
-    config's GroupNorm backbone and mover-only radar queries: 0.19 / 0.10 m; after 90
-    steps one sample is still 10.7 m off). With the box loss switched off the top boxes
-    end metres away (``tools/mutation_check.py --only 'box loss'``). The seed is part of
-    the test: other seeds need other step counts."""
+    config's GroupNorm backbone and mover-only radar queries: 0.63 / 0.14 m at this
+    commit, 0.19 / 0.10 m when the test was written; after 90 steps one sample was 10.7 m
+    off). With the box loss switched off the top boxes end metres away
+    (``tools/mutation_check.py --only 'box loss'``). The seed is part of the test: other
+    seeds need other step counts."""
     model = build_model(_no_dropout(small_model_cfg()), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None    # the top box, whatever it scores
     inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())
@@ -110,6 +112,19 @@ def test_learns_to_place_boxes():
     assert min(before) > 5.0, before                        # not placed by initialisation
     assert max(after) < 1.0, (before, after)
     assert min(hist[-5:]) < 0.3 * hist[0], hist
+    # the bf16 inference mode (`--cfg-options test_cfg.fp16=True`: mmengine's TestLoop
+    # runs the forward under this autocast, bf16 on a CPU) finds the same drones: a box
+    # within 1 m of each GT among its two best-scored (measured: sample 0's two best fp32
+    # scores tie at 0.332, 0.63 / 10.2 m off, and bf16's rounding swaps them; logits move
+    # by up to 0.8); its results are fp32, which the metric's numpy conversion needs
+    model.eval()
+    with autocast(device_type='cpu'), torch.no_grad():
+        preds = model.predict(inputs, samples)
+    for o, s in zip(preds, samples):
+        p = o.pred_instances_3d
+        gt = s.gt_instances_3d.bboxes_3d.gravity_center[0]
+        assert (p.bboxes_3d.gravity_center[:2] - gt).norm(dim=-1).min() < 1.0, p.scores_3d[:2]
+        assert p.bboxes_3d.tensor.dtype == p.scores_3d.dtype == torch.float32
 
 
 @pytest.mark.slow

@@ -64,6 +64,10 @@ class NMSFreeBBoxCoder(BaseBBoxCoder):
     def decode_single(self, cls_scores: Tensor, bbox_preds: Tensor) -> dict:
         num_queries, num_classes = cls_scores.shape
         max_num = min(self.max_num, num_queries * num_classes)
+        # decoded in fp32: under bf16 autocast (the bf16 inference mode, `test_cfg.fp16`)
+        # the head's outputs arrive in bf16, which numpy (the metric) cannot hold and whose
+        # 8-bit mantissa would round close scores to ties
+        cls_scores, bbox_preds = cls_scores.float(), bbox_preds.float()
         scores = cls_scores.sigmoid().reshape(-1)
         scores, index = scores.topk(max_num)          # sorted, descending
         labels = index % num_classes

@@ -1,0 +1,13 @@
+# Table VI "Conventional cross attention" at the CPU size: queries attend to all radar
+# points of the sample (RadarCrossAttentionFusion) instead of the DVA fusion.
+_base_ = ['../srcf_uav/srcf-uav-cpu_r18_4f_192x512_1e_uav.py']
+
+model = dict(pts_bbox_head=dict(decoder=dict(layer_cfg=dict(
+    fusion=dict(_delete_=True, type='RadarCrossAttentionFusion',
+                embed_dims={{_base_.embed_dims}}, num_heads={{_base_.num_heads}},
+                dropout=0.1, pc_range={{_base_.point_cloud_range}})))))
+
+_table_row = dict(method='SRCF-UAV-cpu Conventional cross attention (T.VI)',
+                  modality='Img+Rad', backbone='R-18')
+val_evaluator = dict(table_row=_table_row)
+test_evaluator = dict(table_row=_table_row)
