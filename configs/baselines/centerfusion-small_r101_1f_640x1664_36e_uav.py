@@ -1,63 +1,20 @@
 # CenterFusion-small image + radar baseline at SRCF-UAV-small's size: ResNet-101 + FPN,
 # 640x1664, 36 epochs; otherwise centerfusion-tiny_* (one frame, a CenterNet head on the
 # stride-4 FPN level 0, the radar points' frustum association, secondary heads).
-_base_ = ['../srcf_uav/srcf-uav-small_r101_4f_640x1664_36e_uav.py']
+_base_ = ['./centerfusion-tiny_r50_1f_320x832_36e_uav.py']
 
-num_frames = 1
-embed_dims = {{_base_.embed_dims}}
-num_classes = {{_base_.num_classes}}
-radar_in_channels = {{_base_.radar_in_channels}}
-# depth normalisation of the painted radar channel: CenterFusion divides by its 60 m radar
-# cut-off; ours is the data's range envelope (the proposal depths' 40 m)
-radar_depth_norm = 40.0
+model = dict(img_backbone=dict(depth=101))
 
-model = dict(
-    radar_encoder=dict(_delete_=True, type='RadarPointsEncoder',
-                       in_channels=radar_in_channels),
-    pts_bbox_head=dict(
-        _delete_=True,
-        type='CenterFusionHead',
-        num_classes=num_classes,
-        in_channels=embed_dims,
-        feat_level=0,                    # FPN level 0: stride 4, CenterFusion's
-        depth_init=20.0,   # m, mid-envelope (CenterNet's bias 0 = 1 m; see the head)
-        head_channels=256, sec_head_channels=256, num_sec_convs=3,   # CenterFusion's
-        association=dict(
-            type='FrustumRadarAssociation',
-            pillar_size=(0.2, 0.2, 1.5),    # (x, y, z) m; CenterFusion's (w, l, h)
-            box_ratio=0.3, depth_norm=radar_depth_norm, frustum_expansion_ratio=0.0),
-        loss_heatmap=dict(type='mmdet.GaussianFocalLoss', loss_weight=1.0),
-        loss_offset=dict(type='mmdet.L1Loss', loss_weight=1.0),
-        loss_wh=dict(type='mmdet.L1Loss', loss_weight=0.1),
-        loss_depth=dict(type='mmdet.L1Loss', loss_weight=1.0),
-        loss_dims=dict(type='mmdet.L1Loss', loss_weight=1.0),
-        loss_amodal=dict(type='mmdet.L1Loss', loss_weight=1.0),
-        loss_velocity=dict(type='mmdet.L1Loss', loss_weight=1.0),
-        loss_rot_weight=1.0,
-        # top-100 detections are associated and decoded (CenterFusion's K); the heatmap's
-        # 3x3 local maximum is its NMS (no circle NMS, as the paper-size rows)
-        test_cfg=dict(topk=100, local_maximum_kernel=3, max_num=100,
-                      score_threshold=0.05)))
-
-train_pipeline = [
-    dict(type='LoadUAVMultiFrameImages', num_frames=num_frames, undistort='deferred',
-         to_float32=False, color_type='color', pad_missing=None, backend_args=None),
-    dict(type='LoadUAVRadarPoints', use_dim={{_base_.radar_use_dim}}, backend_args=None),
-    dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True, with_bbox=True,
-         with_label=True, with_bbox_depth=True),
-    {{_base_.img_aug_train}},
-    dict(type='Pack3DDetInputs',
-         keys=['img', 'points', 'gt_bboxes_3d', 'gt_labels_3d', 'gt_bboxes',
-               'gt_bboxes_labels', 'centers_2d', 'depths'],
-         meta_keys={{_base_.meta_keys}}),
-]
-test_pipeline = [
-    dict(type='LoadUAVMultiFrameImages', num_frames=num_frames, undistort='deferred',
-         to_float32=False, color_type='color', pad_missing=None, backend_args=None),
-    dict(type='LoadUAVRadarPoints', use_dim={{_base_.radar_use_dim}}, backend_args=None),
-    {{_base_.img_aug_test}},
-    dict(type='Pack3DDetInputs', keys=['img', 'points'], meta_keys={{_base_.meta_keys}}),
-]
+# SRCF-UAV-small's backbone and input: ResNet-101 (local ImageNet weights:
+# --cfg-options model.backbone_checkpoint=/path/r101.pth), 640x1664 (the source width
+# fitted to 1664 px, 640 rows cropped); the tiny baseline's pipelines with these aug steps
+img_size = (640, 1664)
+img_aug_train = dict(_base_.img_aug_train, final_size=img_size)
+img_aug_test = dict(_base_.img_aug_test, final_size=img_size)
+train_pipeline = [img_aug_train if t['type'] == img_aug_train['type'] else t
+                  for t in _base_.train_pipeline]
+test_pipeline = [img_aug_test if t['type'] == img_aug_test['type'] else t
+                 for t in _base_.test_pipeline]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 val_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 test_dataloader = dict(dataset=dict(pipeline=test_pipeline))

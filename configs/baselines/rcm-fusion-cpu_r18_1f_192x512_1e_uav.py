@@ -45,26 +45,11 @@ model = dict(
             sa_channels=32, fuse_channels=embed_dims, rcs_scale=20.0, vr_scale=5.0),
         loss_refine=dict(type='mmdet.L1Loss', loss_weight=0.25)))
 
-# one frame (the dataset config loads 4): the loaders below, the rest as the base's
-train_pipeline = [
-    dict(type='LoadUAVMultiFrameImages', num_frames=num_frames, undistort='deferred',
-         to_float32=False, color_type='color', pad_missing=None, backend_args=None),
-    dict(type='LoadUAVRadarPoints', use_dim={{_base_.radar_use_dim}}, backend_args=None),
-    dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True, with_bbox=True,
-         with_label=True, with_bbox_depth=True),
-    {{_base_.img_aug_train}},
-    dict(type='Pack3DDetInputs',
-         keys=['img', 'points', 'gt_bboxes_3d', 'gt_labels_3d', 'gt_bboxes',
-               'gt_bboxes_labels', 'centers_2d', 'depths'],
-         meta_keys={{_base_.meta_keys}}),
-]
-test_pipeline = [
-    dict(type='LoadUAVMultiFrameImages', num_frames=num_frames, undistort='deferred',
-         to_float32=False, color_type='color', pad_missing=None, backend_args=None),
-    dict(type='LoadUAVRadarPoints', use_dim={{_base_.radar_use_dim}}, backend_args=None),
-    {{_base_.img_aug_test}},
-    dict(type='Pack3DDetInputs', keys=['img', 'points'], meta_keys={{_base_.meta_keys}}),
-]
+# one frame (the dataset config loads 4): the base's pipelines with this loader
+train_pipeline = [dict(t, num_frames=num_frames) if t['type'] == 'LoadUAVMultiFrameImages' else t
+                  for t in _base_.train_pipeline]
+test_pipeline = [dict(t, num_frames=num_frames) if t['type'] == 'LoadUAVMultiFrameImages' else t
+                 for t in _base_.test_pipeline]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 val_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 test_dataloader = dict(dataset=dict(pipeline=test_pipeline))

@@ -64,40 +64,17 @@ model = dict(
 
 # 192x512: ratio 1 = the source width (1920) fitted to 512 px (-> 512x288), 192 rows kept.
 img_size = (192, 512)
-img_aug_train = dict(
-    type='UAVImageAug3D', final_size=img_size, resize_ratio_range=(0.9, 1.2),
-    keep_ratio=True, crop_x_range=(0.0, 1.0), crop_y_range=(0.0, 1.0), flip_prob=0.5,
-    photometric=dict(prob=0.5, brightness_delta=32, contrast_range=(0.75, 1.25),
-                     saturation_range=(0.75, 1.25), hue_delta=9),
-    test_mode=False)
+img_aug_train = dict(_base_.img_aug_train, final_size=img_size)
 # Test on the whole frame (512x288, nothing cropped): the 192-row centre crop cut out 66 %
 # of the test split's drones at 0-10 m (they sit high above a near camera) and 12 % of all.
 # Same checkpoint (train crop 192 rows at random heights), val: 36.76 -> 37.16 % mAP.
 test_img_size = (288, 512)
-img_aug_test = dict(
-    type='UAVImageAug3D', final_size=test_img_size, test_resize_ratio=1.0, keep_ratio=True,
-    test_crop_x=0.5, test_crop_y=0.5, test_mode=True)
-train_pipeline = [
-    dict(type='LoadUAVMultiFrameImages', num_frames={{_base_.num_frames}},
-         undistort='deferred', to_float32=False, color_type='color', pad_missing=None,
-         backend_args=None),
-    dict(type='LoadUAVRadarPoints', use_dim={{_base_.radar_use_dim}}, backend_args=None),
-    dict(type='LoadAnnotations3D', with_bbox_3d=True, with_label_3d=True, with_bbox=True,
-         with_label=True, with_bbox_depth=True),
-    img_aug_train,
-    dict(type='Pack3DDetInputs',
-         keys=['img', 'points', 'gt_bboxes_3d', 'gt_labels_3d', 'gt_bboxes',
-               'gt_bboxes_labels', 'centers_2d', 'depths'],
-         meta_keys={{_base_.meta_keys}}),
-]
-test_pipeline = [
-    dict(type='LoadUAVMultiFrameImages', num_frames={{_base_.num_frames}},
-         undistort='deferred', to_float32=False, color_type='color', pad_missing=None,
-         backend_args=None),
-    dict(type='LoadUAVRadarPoints', use_dim={{_base_.radar_use_dim}}, backend_args=None),
-    img_aug_test,
-    dict(type='Pack3DDetInputs', keys=['img', 'points'], meta_keys={{_base_.meta_keys}}),
-]
+img_aug_test = dict(_base_.img_aug_test, final_size=test_img_size)
+# the base's pipelines with these aug steps (`_base_`: the parsed base config)
+train_pipeline = [img_aug_train if t['type'] == img_aug_train['type'] else t
+                  for t in _base_.train_pipeline]
+test_pipeline = [img_aug_test if t['type'] == img_aug_test['type'] else t
+                 for t in _base_.test_pipeline]
 train_dataloader = dict(batch_size=2, num_workers=1,   # leave the 2 cores to the model
                         dataset=dict(pipeline=train_pipeline))
 
