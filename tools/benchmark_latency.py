@@ -2,6 +2,7 @@
 
     python tools/benchmark_latency.py CONFIG [CONFIG ...] [--num-samples 500] [--warmup 10]
         [--device cpu|cuda] [--threads 2] [--data-root DIR] [--split test]
+        [--precision fp32 [bf16 fp16]]
 
 Batch 1, forward only (``model._forward``: backbone, radar encoder, head up to the
 per-layer outputs; no data loading, no post-processing, no NMS-free decoding), after
@@ -11,7 +12,10 @@ the config's test pipeline, loaded into memory once: from ``--data-root`` (info 
 ``create_data.py``) or, without one, from a small recording simulated and converted on the
 fly. Each config runs in its own process so that its peak memory (max RSS on CPU,
 ``max_memory_allocated`` on CUDA) is its own. Per-module times come from forward hooks on
-the detector's parts and the decoder's sub-modules, summed per forward.
+the detector's parts and the decoder's sub-modules, summed per forward. ``--precision``
+times each config once per precision in the same process (same inputs): ``fp32``, or the
+forward under ``torch.autocast(device, dtype)`` with ``bf16`` / ``fp16`` (fp16 autocast is
+for CUDA); the ratio line compares the first two configs at each precision.
 """
 import argparse
 import json
@@ -41,6 +45,8 @@ HEAD_PARTS = ('RadarImageQueryInit', 'ScaleAdaptiveSelfAttention', 'RadarSelfAtt
               'BEVFormerEncoder', 'BEVFormerDecoder', 'RCMFusionEncoder',
               'InstanceLevelFusion', 'FrustumRadarAssociation', 'PolarQueryInit',
               'LSSViewTransform', 'RayBEVSampling', 'RaySpatialTemporalSampling')
+PRECISIONS = ('fp32', 'bf16', 'fp16')
+AUTOCAST_DTYPES = dict(bf16='bfloat16', fp16='float16')     # torch dtype names
 
 
 def make_data_root(tmp: str) -> str:
@@ -122,37 +128,49 @@ def run_one(config: str, args, out_q):
             data = model.data_preprocessor(pseudo_collate([dataset[i]]), False)
             batches.append(data)
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    if args.device == 'cuda':
-        torch.cuda.reset_peak_memory_stats()
-    with torch.no_grad():
-        for i in range(args.warmup):
-            b = batches[i % n_in]
-            model._forward(b['inputs'], b['data_samples'])
-        times, handles = _hook_timers(model, args.device)
-        lat = []
-        for i in range(args.num_samples):
-            b = batches[i % n_in]
-            _sync(args.device)
-            t = time.perf_counter()
-            model._forward(b['inputs'], b['data_samples'])
-            _sync(args.device)
-            lat.append(time.perf_counter() - t)
-        for h in handles:
-            h.remove()
-    if args.device == 'cuda':
-        peak = torch.cuda.max_memory_allocated() / 2 ** 20
-        peak_kind = 'CUDA max_memory_allocated'
-    else:
-        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        peak_kind = 'max RSS'
     imgs = batches[0]['inputs']['imgs']
     meta = batches[0]['data_samples'][0].metainfo
-    out_q.put(dict(
-        config=config, name=osp.splitext(osp.basename(config))[0],
-        frames=int(meta.get('num_frames', imgs.shape[1])), input=list(imgs.shape),
-        **summarize_latency(lat, times),
-        peak_mb=peak, peak_kind=peak_kind, rss_before_timing_mb=rss0 / 1024,
-        params_m=sum(p.numel() for p in model.parameters()) / 1e6))
+    for precision in args.precision:
+        if args.device == 'cuda':
+            torch.cuda.reset_peak_memory_stats()
+        with torch.no_grad(), precision_context(precision, args.device):
+            for i in range(args.warmup):
+                b = batches[i % n_in]
+                model._forward(b['inputs'], b['data_samples'])
+            times, handles = _hook_timers(model, args.device)
+            lat = []
+            for i in range(args.num_samples):
+                b = batches[i % n_in]
+                _sync(args.device)
+                t = time.perf_counter()
+                model._forward(b['inputs'], b['data_samples'])
+                _sync(args.device)
+                lat.append(time.perf_counter() - t)
+            for h in handles:
+                h.remove()
+        if args.device == 'cuda':
+            peak = torch.cuda.max_memory_allocated() / 2 ** 20
+            peak_kind = 'CUDA max_memory_allocated, per precision'
+        else:   # max RSS only grows: after the first precision it is the process's peak
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            peak_kind = 'max RSS of the process so far'
+        out_q.put(dict(
+            config=config, name=osp.splitext(osp.basename(config))[0], precision=precision,
+            frames=int(meta.get('num_frames', imgs.shape[1])), input=list(imgs.shape),
+            **summarize_latency(lat, times),
+            peak_mb=peak, peak_kind=peak_kind, rss_before_timing_mb=rss0 / 1024,
+            params_m=sum(p.numel() for p in model.parameters()) / 1e6))
+    out_q.put(None)         # this config is done
+
+
+def precision_context(precision: str, device: str):
+    """``fp32``: no autocast; ``bf16`` / ``fp16``: ``torch.autocast`` on ``device``."""
+    import contextlib
+
+    import torch
+    if precision == 'fp32':
+        return contextlib.nullcontext()
+    return torch.autocast(device, dtype=getattr(torch, AUTOCAST_DTYPES[precision]))
 
 
 def summarize_latency(lat_s: List[float], parts_total_s: Dict[str, float]) -> dict:
@@ -163,21 +181,33 @@ def summarize_latency(lat_s: List[float], parts_total_s: Dict[str, float]) -> di
                 parts_ms={k: 1e3 * v / n for k, v in parts_total_s.items()})
 
 
+def _label(r: dict) -> str:
+    """A row's name, with its precision where it is not fp32."""
+    p = r.get('precision', 'fp32')
+    return r['name'] if p == 'fp32' else f'{r["name"]} [{p}]'
+
+
 def format_table_iii(results: List[dict], header: str) -> str:
-    """Table III layout (one row per config), the first / second mean ratio, and each
-    config's per-module breakdown as a share of its mean forward."""
+    """Table III layout (one row per config and precision), the first / second config's
+    mean ratio at each precision, and each row's per-module breakdown as a share of its
+    mean forward."""
     lines = [header,
              f'{"Methods":48s} {"Image Frames":>12s} {"Latency (ms)":>13s} {"median":>8s} '
              f'{"peak MB":>8s} {"params M":>9s}']
     for r in results:
-        lines.append(f'{r["name"]:48s} {r["frames"]:12d} {r["mean_ms"]:13.1f} '
+        lines.append(f'{_label(r):48s} {r["frames"]:12d} {r["mean_ms"]:13.1f} '
                      f'{r["median_ms"]:8.1f} {r["peak_mb"]:8.0f} {r["params_m"]:9.1f}')
-    if len(results) >= 2:
-        a, b = results[0], results[1]
-        lines.append(f'ratio {a["name"]} / {b["name"]}: {a["mean_ms"] / b["mean_ms"]:.2f}')
+    names = list(dict.fromkeys(r['name'] for r in results))
+    if len(names) >= 2:
+        for p in dict.fromkeys(r.get('precision', 'fp32') for r in results):
+            a, b = (next((r for r in results if r['name'] == n
+                          and r.get('precision', 'fp32') == p), None) for n in names[:2])
+            if a is not None and b is not None:
+                lines.append(f'ratio {_label(a)} / {_label(b)}: '
+                             f'{a["mean_ms"] / b["mean_ms"]:.2f}')
     lines.append(f'(peak memory: {results[0]["peak_kind"]})')
     for r in results:
-        lines.append(f'\n{r["name"]}: per-module (ms per forward, % of the forward)')
+        lines.append(f'\n{_label(r)}: per-module (ms per forward, % of the forward)')
         for k, v in sorted(r['parts_ms'].items(), key=lambda kv: -kv[1]):
             lines.append(f'  {k:32s} {v:9.2f}  {100 * v / r["mean_ms"]:5.1f} %')
     return '\n'.join(lines)
@@ -195,6 +225,8 @@ def main():
     p.add_argument('--data-root', help='converted data (default: simulate a small one)')
     p.add_argument('--split', default='test')
     p.add_argument('--json', help='also write the results here')
+    p.add_argument('--precision', nargs='+', default=['fp32'], choices=list(PRECISIONS),
+                   help='each config is timed at each (bf16 / fp16: autocast)')
     args = p.parse_args()
     tmp = None
     if args.data_root is None:
@@ -208,20 +240,23 @@ def main():
         q = ctx.Queue()
         proc = ctx.Process(target=run_one, args=(c, args, q))
         proc.start()
-        res = None
-        while res is None:
+        while True:             # one result per precision, then None
             try:
                 res = q.get(timeout=5)
             except queue.Empty:
                 if not proc.is_alive():   # died without a result: say so, don't hang
                     raise SystemExit(f'{c}: benchmark process exited with code '
                                      f'{proc.exitcode} (see its traceback above)')
+                continue
+            if res is None:
+                break
+            results.append(res)
         proc.join()
-        results.append(res)
 
     print(format_table_iii(results, f'\nPer-sample forward latency (batch 1, {args.device}, '
                                     f'{args.threads} threads, {args.num_samples} samples after '
-                                    f'{args.warmup} warm-up)'))
+                                    f'{args.warmup} warm-up; '
+                                    f'{", ".join(args.precision)})'))
     if args.json:
         with open(args.json, 'w') as f:
             json.dump(results, f, indent=2)

@@ -27,6 +27,34 @@ def test_table_iii_ratio_and_shares(load_tool):
     assert shares[2] == ['backbone', '9.50', '50.0', '%']
 
 
+def test_table_iii_per_precision_rows_and_ratios(load_tool):
+    """With --precision fp32 bf16 every config has a row per precision and the ratio of
+    the first two configs is given at each precision, never across precisions."""
+    tool = load_tool('benchmark_latency')
+    row = dict(frames=4, median_ms=1.0, peak_mb=1.0, params_m=1.0, peak_kind='max RSS',
+               parts_ms={})
+    rows = [dict(row, name='srcf', precision='fp32', mean_ms=30.0),
+            dict(row, name='srcf', precision='bf16', mean_ms=10.0),
+            dict(row, name='sparsebev', precision='fp32', mean_ms=40.0),
+            dict(row, name='sparsebev', precision='bf16', mean_ms=20.0)]
+    text = tool.format_table_iii(rows, 'HEADER')
+    assert [line.split()[0:2] for line in text.splitlines()[2:6]] == [
+        ['srcf', '4'], ['srcf', '[bf16]'], ['sparsebev', '4'], ['sparsebev', '[bf16]']]
+    assert 'ratio srcf / sparsebev: 0.75' in text
+    assert 'ratio srcf [bf16] / sparsebev [bf16]: 0.50' in text
+    assert text.count('ratio') == 2
+
+
+def test_precision_context(load_tool):
+    import torch
+    tool = load_tool('benchmark_latency')
+    a = torch.ones(2, 2)
+    with tool.precision_context('fp32', 'cpu'):
+        assert (a @ a).dtype == torch.float32
+    with tool.precision_context('bf16', 'cpu'):
+        assert (a @ a).dtype == torch.bfloat16
+
+
 def test_decoder_parts_medians_and_other(load_tool):
     tool = load_tool('benchmark_decoder')
     total, med = tool.median_parts([0.10, 0.30, 0.20],
@@ -40,3 +68,19 @@ def test_decoder_parts_medians_and_other(load_tool):
     # parts' medians above the total: other is clamped at 0
     _, med = tool.median_parts([0.1], {'mixing': [0.2]})
     assert med['other'] == 0.0
+
+
+def test_gpu_table_iii_script_times_every_tiny_method():
+    """tools/gpu_table_iii.sh (Table III on a CUDA device) lists every method's tiny
+    config, and only those, and asks for fp32, fp16 and bf16 by default."""
+    import glob
+    import re
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[2]
+    text = (root / 'tools' / 'gpu_table_iii.sh').read_text()
+    listed = re.findall(r'^  (configs/\S+\.py)$', text, flags=re.M)
+    tiny = sorted(str(Path(p).relative_to(root)) for p in
+                  glob.glob(str(root / 'configs' / 'srcf_uav' / '*tiny*.py'))
+                  + glob.glob(str(root / 'configs' / 'baselines' / '*tiny*.py')))
+    assert sorted(listed) == tiny and len(tiny) == 6
+    assert 'PRECISIONS:-fp32 fp16 bf16' in text and '--device cuda' in text
