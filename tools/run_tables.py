@@ -20,8 +20,9 @@ of mAP, NDS and the five error metrics, the per-seed values and the training min
 ``--claims "SRCF-UAV-cpu>SparseBEV-cpu"`` (row method names) states whether the first
 row's mean mAP exceeds the second's by more than the two standard deviations together.
 The JSON (default ``W/run_tables.json``) holds ``command``, ``split``, ``runs`` and
-``rows``; the markdown (default ``W/run_tables.md``) the table, the claims, the command and
-the seeds.
+``rows``; the markdown (default ``W/run_tables.md``) Table I, Table V (the same runs'
+mAP / ATE / AVE / AHE by drone type and by daytime / night, mean ± std over the seeds),
+the claims, the command and the seeds.
 """
 import argparse
 import glob
@@ -54,6 +55,11 @@ CKPT_GLOB = 'epoch_*.pth'
 DRY_RUN_CKPT = '<newest epoch_*.pth>'
 TABLE_HEADER = ('Method', 'Modality', 'Backbone', 'seeds', 'mAP(%)', 'NDS', 'ATE', 'ASE',
                 'AOE', 'AVE', 'AHE', 'train min')
+# Table V: UAVMetric's breakdowns by drone type and by daytime / night (its merged
+# breakdown of the lighting), the metrics of the paper's Table V plus AHE
+TABLE_V_GROUPS = ('drone_model', 'day_night')
+TABLE_V_METRICS = ('mAP', 'ATE', 'AVE', 'AHE')
+TABLE_V_HEADER = ('Method', 'Setting', 'seeds', 'mAP(%)', 'ATE', 'AVE', 'AHE')
 
 
 # ---------------------------------------------------------------- commands
@@ -131,12 +137,21 @@ def read_record(folder: str) -> dict:
         return json.load(f)
 
 
+def table_v_settings(breakdown: dict) -> dict:
+    """``{'<group>/<value>': {metric: value}}`` of the Table V groups in a report's
+    breakdown (groups the report lacks are left out)."""
+    return {f'{group}/{value}': {m: r.get(m) for m in TABLE_V_METRICS}
+            for group in TABLE_V_GROUPS for value, r in breakdown.get(group, {}).items()}
+
+
 def run_entry(name, config, seed, train_s, report) -> dict:
-    """One run for the JSON: the Table I row's scalar fields, seed and training time."""
+    """One run for the JSON: the Table I row's scalar fields, Table V's settings, seed and
+    training time."""
     row = load_row(report)
     scalars = {k: v for k, v in row.items()
                if k not in ('breakdown', 'path') and not isinstance(v, (dict, list))}
-    return dict(scalars, name=name, config=config, seed=seed, train_s=train_s, report=report)
+    return dict(scalars, name=name, config=config, seed=seed, train_s=train_s, report=report,
+                table_v=table_v_settings(row['breakdown']))
 
 
 def train_and_test(args, name, config, seed, extra) -> dict:
@@ -198,6 +213,10 @@ def aggregate(runs) -> list:
             row[m] = mean_std([r.get(m) for r in group])
         row[TRAIN_MIN] = mean_std([None if r.get('train_s') is None
                                    else r['train_s'] / SECONDS_PER_MINUTE for r in group])
+        settings = dict.fromkeys(k for r in group for k in r.get('table_v', {}))
+        row['table_v'] = {k: {m: mean_std([r.get('table_v', {}).get(k, {}).get(m)
+                                           for r in group]) for m in TABLE_V_METRICS}
+                          for k in settings}
         rows.append(row)
     return rows
 
@@ -273,6 +292,16 @@ def format_markdown(rows, command, seeds, split, claims=()) -> str:
         cells = [r['method'], r['modality'], r['backbone'], str(r['num_seeds'])]
         cells += [format_stat(r[m], m) for m in METRICS + (TRAIN_MIN,)]
         lines.append('| ' + ' | '.join(cells) + ' |')
+    if any(r.get('table_v') for r in rows):
+        lines += ['', f'Table V ({split} split, the same runs: by drone type and daytime / '
+                  'night)', '', '| ' + ' | '.join(TABLE_V_HEADER) + ' |',
+                  '|' + '---|' * len(TABLE_V_HEADER)]
+        for r in rows:
+            for setting, stats in r.get('table_v', {}).items():
+                num_seeds = sum(v is not None for v in stats['mAP']['values'])
+                cells = [r['method'], setting, str(num_seeds)]
+                cells += [format_stat(stats[m], m) for m in TABLE_V_METRICS]
+                lines.append('| ' + ' | '.join(cells) + ' |')
     if claims:
         lines += ['', 'Claims (mean difference against the sum of the two stds):']
         lines += [format_claim(c) for c in claims]

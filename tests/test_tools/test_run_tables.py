@@ -15,14 +15,14 @@ def _run(name, seed, m_ap, nds, train_s=60.0, method=None, **over):
                 NDS=nds, train_s=train_s)
 
 
-def _report(path, method, m_ap, nds, **over):
+def _report(path, method, m_ap, nds, breakdown=None, **over):
     """A fake uav_metric.json with the structure UAVMetric writes."""
     overall = dict(ERRORS, mAP=m_ap, NDS=nds, **{'AP@0.5m': 0.0, 'AP@1m': m_ap},
                    num_samples=10, num_gt=10, num_pred=30, per_class=dict(uav=dict(ap={})))
     overall.update(over)
     report = dict(config=dict(table_row=dict(method=method, modality='Img+Rad',
                                              backbone='R-18')),
-                  overall=overall, breakdown=dict(lighting={}))
+                  overall=overall, breakdown=breakdown or dict(lighting={}))
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(report))
     return path
@@ -161,3 +161,35 @@ def test_failed_call_names_config_seed_and_log(tmp_path, load_tool, monkeypatch)
                                          r'seed4/train\.log'):
         tool.main(['--data-root', 'd', '--work-dir', str(work), '--configs', 'a.py',
                    '--seeds', '4', '--mim', 'MIM'])
+
+
+def _setting(m_ap, ahe):
+    return dict(mAP=m_ap, ATE=0.3, AVE=1.0, AHE=ahe, num_samples=5, num_gt=5)
+
+
+def test_table_v_by_drone_and_day_night_over_seeds(tmp_path, load_tool, monkeypatch):
+    """Table V from the same runs: each drone type and daytime / night with mean ± std
+    over the seeds; the scene and range breakdowns stay out of it."""
+    tool = load_tool('run_tables')
+    monkeypatch.setattr(tool.subprocess, 'run', _no_subprocess)
+    work = tmp_path / 'w'
+    for seed, (m350, night) in enumerate([(0.9, 0.4), (0.7, 0.6)]):
+        breakdown = dict(drone_model=dict(m350rtk=_setting(m350, 0.2),
+                                          mavic3e=_setting(0.5, None)),
+                         day_night=dict(daytime=_setting(0.8, 0.1), night=_setting(night, 0.3)),
+                         scene=dict(rooftop=_setting(0.1, 0.1)))
+        _report(work / 'srcf' / f'seed{seed}' / 'test' / 'uav_metric.json', 'SRCF-UAV-cpu',
+                0.5, 0.4, breakdown=breakdown)
+    result = tool.main(['--data-root', 'd', '--work-dir', str(work), '--configs', 'a.py',
+                        '--names', 'srcf', '--seeds', '0', '1', '--skip-existing'])
+    tv = result['rows'][0]['table_v']
+    assert list(tv) == ['drone_model/m350rtk', 'drone_model/mavic3e', 'day_night/daytime',
+                        'day_night/night']
+    assert tv['drone_model/m350rtk']['mAP']['mean'] == pytest.approx(0.8)
+    assert tv['drone_model/m350rtk']['mAP']['std'] == pytest.approx(math.sqrt(0.02))
+    assert tv['drone_model/mavic3e']['AHE'] == dict(mean=None, std=None, values=[None, None])
+    text = (work / 'run_tables.md').read_text()
+    assert '| SRCF-UAV-cpu | drone_model/m350rtk | 2 | 80.00 ± 14.14 | 0.300 ± 0.000 | ' \
+           '1.000 ± 0.000 | 0.200 ± 0.000 |' in text
+    assert '| SRCF-UAV-cpu | day_night/night | 2 | 50.00 ± 14.14 |' in text
+    assert 'rooftop' not in text
