@@ -130,22 +130,30 @@ def run_one(config: str, args, out_q):
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     imgs = batches[0]['inputs']['imgs']
     meta = batches[0]['data_samples'][0].metainfo
+    name = osp.splitext(osp.basename(config))[0]
     for precision in args.precision:
         if args.device == 'cuda':
             torch.cuda.reset_peak_memory_stats()
-        with torch.no_grad(), precision_context(precision, args.device):
-            for i in range(args.warmup):
-                b = batches[i % n_in]
-                model._forward(b['inputs'], b['data_samples'])
-            times, handles = _hook_timers(model, args.device)
-            lat = []
-            for i in range(args.num_samples):
-                b = batches[i % n_in]
-                _sync(args.device)
-                t = time.perf_counter()
-                model._forward(b['inputs'], b['data_samples'])
-                _sync(args.device)
-                lat.append(time.perf_counter() - t)
+        handles = []
+        try:
+            with torch.no_grad(), precision_context(precision, args.device):
+                for i in range(args.warmup):
+                    b = batches[i % n_in]
+                    model._forward(b['inputs'], b['data_samples'])
+                times, handles = _hook_timers(model, args.device)
+                lat = []
+                for i in range(args.num_samples):
+                    b = batches[i % n_in]
+                    _sync(args.device)
+                    t = time.perf_counter()
+                    model._forward(b['inputs'], b['data_samples'])
+                    _sync(args.device)
+                    lat.append(time.perf_counter() - t)
+        except Exception as e:      # one failing precision must not lose the other rows
+            out_q.put(dict(config=config, name=name, precision=precision,
+                           error=f'{type(e).__name__}: {e}'))
+            continue
+        finally:
             for h in handles:
                 h.remove()
         if args.device == 'cuda':
@@ -155,7 +163,7 @@ def run_one(config: str, args, out_q):
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             peak_kind = 'max RSS of the process so far'
         out_q.put(dict(
-            config=config, name=osp.splitext(osp.basename(config))[0], precision=precision,
+            config=config, name=name, precision=precision,
             frames=int(meta.get('num_frames', imgs.shape[1])), input=list(imgs.shape),
             **summarize_latency(lat, times),
             peak_mb=peak, peak_kind=peak_kind, rss_before_timing_mb=rss0 / 1024,
@@ -195,8 +203,14 @@ def format_table_iii(results: List[dict], header: str) -> str:
              f'{"Methods":48s} {"Image Frames":>12s} {"Latency (ms)":>13s} {"median":>8s} '
              f'{"peak MB":>8s} {"params M":>9s}']
     for r in results:
+        if 'error' in r:
+            lines.append(f'{_label(r):48s} FAILED: {r["error"]}')
+            continue
         lines.append(f'{_label(r):48s} {r["frames"]:12d} {r["mean_ms"]:13.1f} '
                      f'{r["median_ms"]:8.1f} {r["peak_mb"]:8.0f} {r["params_m"]:9.1f}')
+    results = [r for r in results if 'error' not in r]
+    if not results:
+        return '\n'.join(lines)
     names = list(dict.fromkeys(r['name'] for r in results))
     if len(names) >= 2:
         for p in dict.fromkeys(r.get('precision', 'fp32') for r in results):
@@ -244,9 +258,12 @@ def main():
             try:
                 res = q.get(timeout=5)
             except queue.Empty:
-                if not proc.is_alive():   # died without a result: say so, don't hang
-                    raise SystemExit(f'{c}: benchmark process exited with code '
-                                     f'{proc.exitcode} (see its traceback above)')
+                if not proc.is_alive():   # died without its results: say so, go on
+                    results.append(dict(
+                        config=c, name=osp.splitext(osp.basename(c))[0], precision='all',
+                        error=f'benchmark process exited with code {proc.exitcode} (see '
+                              'its traceback above)'))
+                    break
                 continue
             if res is None:
                 break
@@ -262,6 +279,9 @@ def main():
             json.dump(results, f, indent=2)
     if tmp is not None:
         tmp.cleanup()
+    failed = [_label(r) for r in results if 'error' in r]
+    if failed:
+        raise SystemExit(f'benchmark_latency: {len(failed)} row(s) failed: {", ".join(failed)}')
 
 
 if __name__ == '__main__':

@@ -7,7 +7,9 @@
 # fly), NUM_SAMPLES (500), WARMUP (20), PRECISIONS ("fp32 fp16 bf16"), PYTHON.
 # Needs a CUDA build of torch and of mmcv: on a GPU, BEVFormer's and RCM-Fusion's
 # deformable attention run mmcv's CUDA kernel (tools/install.sh builds mmcv for the CPU).
-# Prints the table and writes OUT_DIR/table_iii_cuda.{txt,json}.
+# A precision or config that fails is listed as FAILED (the other rows are still timed and
+# written) and the script then exits non-zero. Prints the table and writes
+# OUT_DIR/table_iii_cuda.{txt,json}.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$here"
@@ -46,5 +48,5 @@ if [ -n "${DATA_ROOT:-}" ]; then data_opt=(--data-root "$DATA_ROOT"); fi
 # shellcheck disable=SC2086
 "$py" tools/benchmark_latency.py "${configs[@]}" --device cuda \
   --num-samples "${NUM_SAMPLES:-500}" --warmup "${WARMUP:-20}" \
-  --precision ${PRECISIONS:-fp32 fp16 bf16} "${data_opt[@]}" \
+  --precision ${PRECISIONS:-fp32 fp16 bf16} ${data_opt[@]+"${data_opt[@]}"} \
   --json "$out/table_iii_cuda.json" | tee "$out/table_iii_cuda.txt"

@@ -284,7 +284,8 @@ def format_claim(c: dict) -> str:
 
 
 def format_markdown(rows, command, seeds, split, claims=()) -> str:
-    """The table, the claims (if any), the command and the seeds."""
+    """Table I, Table V (if the runs have its breakdowns), the claims (if any), the
+    command and the seeds."""
     lines = [f'Table I ({split} split, mean ± sample std over seeds)', '',
              '| ' + ' | '.join(TABLE_HEADER) + ' |',
              '|' + '---|' * len(TABLE_HEADER)]

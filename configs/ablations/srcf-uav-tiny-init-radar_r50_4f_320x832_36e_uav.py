@@ -1,5 +1,6 @@
-# Table VI "Radar-based initialization": radar-point queries, no proposal network.
-# The proposal queries' share goes to uniform queries (same Q).
+# Table VI "Radar-based initialization": radar-point queries, no proposal queries (the
+# proposal head and its 2D auxiliary loss stay); their share goes to uniform queries
+# (same Q).
 _base_ = ['../srcf_uav/srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 model = dict(pts_bbox_head=dict(

@@ -19,8 +19,9 @@ embed_dims = 128
 num_levels = 3
 num_heads = 4
 point_cloud_range = {{_base_.point_cloud_range}}
-# Q = 60 queries: 40 uniform + 10 radar + 1 proposal x 10 depths; the ablation rows
-# (configs/ablations/srcf-uav-cpu-*) keep Q and give a dropped source's share to uniform
+# Q = 60 queries; the ablation rows (configs/ablations/srcf-uav-cpu-*) keep Q and give a
+# dropped source's share to uniform. These are parse-time values: from the command line
+# set model.pts_bbox_head.query_init.num_uniform / num_radar / num_proposal instead.
 num_queries = 60
 num_radar = 10
 num_proposals = 1

@@ -32,6 +32,38 @@ def _tsa(C=16, heads=2, points=2):
     return tsa.eval()
 
 
+
+class _CudaLooking(torch.Tensor):
+    """A CPU tensor that reports ``is_cuda`` (to reach the CUDA dispatch on a CPU)."""
+
+    @property
+    def is_cuda(self):
+        return True
+
+
+@pytest.mark.parametrize('dtype, kernel_dtype', [(torch.bfloat16, torch.float32),
+                                                 (torch.float16, torch.float16),
+                                                 (torch.float32, torch.float32)])
+def test_ms_deform_attn_cuda_dispatch_runs_bf16_in_fp32(monkeypatch, dtype, kernel_dtype):
+    """mmcv's CUDA kernel has no bf16 path: a bf16 value (bf16 autocast on a GPU) reaches it
+    in fp32 and the result comes back in bf16; fp16 and fp32 go through unchanged."""
+    tsa_module = __import__('srcf_uav.models.temporal_self_attention', fromlist=['x'])
+    seen = {}
+
+    class _Kernel:
+        @staticmethod
+        def apply(value, shapes, starts, locs, weights, step):
+            seen.update(value=value.dtype, locs=locs.dtype, weights=weights.dtype)
+            B, _, M, Cm = value.shape
+            return torch.zeros(B, locs.shape[1], M * Cm, dtype=value.dtype)
+
+    monkeypatch.setattr(tsa_module, 'MultiScaleDeformableAttnFunction', _Kernel)
+    value = torch.Tensor._make_subclass(_CudaLooking, torch.rand(1, 4, 2, 3).to(dtype))
+    out = tsa_module.ms_deform_attn(value, torch.tensor([[2, 2]]), torch.tensor([0]),
+                                    torch.rand(1, 5, 2, 1, 2, 2), torch.rand(1, 5, 2, 1, 2))
+    assert seen == dict(value=kernel_dtype, locs=kernel_dtype, weights=kernel_dtype)
+    assert out.dtype == dtype and out.shape == (1, 5, 6)
+
 def test_tsa_no_history_is_query_query_and_batches_do_not_mix():
     tsa = _tsa()
     B, H, W, C = 2, 3, 4, 16

@@ -213,11 +213,13 @@ def _run_row(path, shrink: bool):
     if qi_cfg.type == 'PolarQueryInit':
         return _run_racformer_row(m, shrink)
     if shrink:
-        # the same sources and modes, a tenth of the queries and 2 layers
+        # the same sources and modes, a tenth of the queries (at least one proposal's
+        # depths where the row has proposal queries) and 2 layers
         depths = qi_cfg.proposal_depths.num_depths
         qi_cfg.num_uniform //= 10
         qi_cfg.num_radar //= 10
-        qi_cfg.num_proposal = (qi_cfg.num_proposal // 10 // depths) * depths
+        if qi_cfg.num_proposal:
+            qi_cfg.num_proposal = max(1, qi_cfg.num_proposal // 10 // depths) * depths
         m.pts_bbox_head.decoder.num_layers = 2
     model, losses = _loss_and_predict(m)
     qi = model.pts_bbox_head.query_init

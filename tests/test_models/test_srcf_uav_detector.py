@@ -98,8 +98,8 @@ def test_learns_to_place_boxes():
     """Fast learning check (default run, ~30 s): from seed 0, 120 AdamW steps on 2 tiny
     samples (32 x 96 images, one drone each, radar around it) bring the top-scored box of
     each sample from 33 / 32 m to within 1 m of its GT centre (measured with the CPU
-    config's GroupNorm backbone and mover-only radar queries: 0.63 / 0.14 m at this
-    commit, 0.19 / 0.10 m when the test was written; after 90 steps one sample was 10.7 m
+    config's GroupNorm backbone and mover-only radar queries: 0.63 / 0.14 m in December
+    2026, 0.19 / 0.10 m when the test was written; after 90 steps one sample was 10.7 m
     off). With the box loss switched off the top boxes end metres away
     (``tools/mutation_check.py --only 'box loss'``). The seed is part of the test: other
     seeds need other step counts."""

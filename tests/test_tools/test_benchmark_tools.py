@@ -43,6 +43,12 @@ def test_table_iii_per_precision_rows_and_ratios(load_tool):
     assert 'ratio srcf / sparsebev: 0.75' in text
     assert 'ratio srcf [bf16] / sparsebev [bf16]: 0.50' in text
     assert text.count('ratio') == 2
+    # a failed row (e.g. an op without a bf16 kernel) is listed, never timed or compared
+    failed = dict(name='sparsebev', precision='bf16', error='RuntimeError: no bf16 kernel')
+    text = tool.format_table_iii(rows[:3] + [failed], 'HEADER')
+    assert 'sparsebev [bf16]' in text and 'FAILED: RuntimeError: no bf16 kernel' in text
+    assert text.count('ratio') == 1 and 'ratio srcf / sparsebev: 0.75' in text
+    assert 'sparsebev [bf16]: per-module' not in text
 
 
 def test_precision_context(load_tool):

@@ -29,6 +29,10 @@ from torch import Tensor, nn
 __all__ = ['TemporalSelfAttention', 'ms_deform_attn', 'init_deform_offsets']
 
 
+# the value dtypes mmcv's CUDA deformable-attention kernel dispatches on
+MMCV_CUDA_DTYPES = (torch.float32, torch.float64, torch.float16)
+
+
 def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, level_start_index: Tensor,
                    sampling_locations: Tensor, attention_weights: Tensor,
                    im2col_step: int = 64) -> Tensor:
@@ -46,9 +50,13 @@ def ms_deform_attn(value: Tensor, spatial_shapes: Tensor, level_start_index: Ten
         ``(B', Q, C)``.
     """
     if value.is_cuda:
-        return MultiScaleDeformableAttnFunction.apply(
-            value, spatial_shapes, level_start_index, sampling_locations,
-            attention_weights, im2col_step)
+        # mmcv 2.1's CUDA kernel has fp32 / fp64 / fp16 paths and none for bf16 (bf16
+        # autocast hands it a bf16 value): that case runs in fp32 and casts back
+        dtype = value.dtype if value.dtype in MMCV_CUDA_DTYPES else torch.float32
+        out = MultiScaleDeformableAttnFunction.apply(
+            value.to(dtype), spatial_shapes, level_start_index, sampling_locations.to(dtype),
+            attention_weights.to(dtype), im2col_step)
+        return out.to(value.dtype)
     return multi_scale_deformable_attn_pytorch(value, spatial_shapes, sampling_locations,
                                                attention_weights)
 
