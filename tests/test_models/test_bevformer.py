@@ -32,7 +32,6 @@ def _tsa(C=16, heads=2, points=2):
     return tsa.eval()
 
 
-
 class _CudaLooking(torch.Tensor):
     """A CPU tensor that reports ``is_cuda`` (to reach the CUDA dispatch on a CPU)."""
 
@@ -63,6 +62,7 @@ def test_ms_deform_attn_cuda_dispatch_runs_bf16_in_fp32(monkeypatch, dtype, kern
                                     torch.rand(1, 5, 2, 1, 2, 2), torch.rand(1, 5, 2, 1, 2))
     assert seen == dict(value=kernel_dtype, locs=kernel_dtype, weights=kernel_dtype)
     assert out.dtype == dtype and out.shape == (1, 5, 6)
+
 
 def test_tsa_no_history_is_query_query_and_batches_do_not_mix():
     tsa = _tsa()
