@@ -4,7 +4,8 @@
 # epochs (the learning curve within the run: tools/learning_curve.py reads the log).
 # Issue #12 allows <= 2 h of training: 8 epochs are 27-41 min of iterations on 2 cores
 # (0.55 s each with AMX bf16 units, 0.85 s with avx512_bf16 only) plus two validations.
-# Measured figures: projects/SRCF_UAV/README.md, "The longer CPU schedules".
+# Measured (seed 0, test split): 46.22 % mAP, ATE 0.673, AHE 0.254 (4 epochs: 44.54 /
+# 0.640 / 0.348); val 13.68 % at epoch 4, 55.82 % at epoch 8 (projects/SRCF_UAV/README.md).
 _base_ = ['./srcf-uav-cpu_r18_4f_192x512_4e_uav.py']
 
 max_epochs = 8

@@ -120,7 +120,10 @@ def assert_same(stream, ref, atol=1e-4):
     a, b = stream.pred_instances_3d, ref.pred_instances_3d
     assert len(b.scores_3d) == 40
     torch.testing.assert_close(a.scores_3d, b.scores_3d, atol=atol, rtol=0)
-    torch.testing.assert_close(a.bboxes_3d.tensor, b.bboxes_3d.tensor, atol=atol, rtol=0)
+    # box values up to ~40 (m, rad, m/s): one frame's and four frames' convolutions take
+    # different BLAS / oneDNN paths, so fp32 rounding differs by a relative ~5e-5 (seen on
+    # a CPU without AMX: 1.5e-4 on a yaw of 3.1 rad)
+    torch.testing.assert_close(a.bboxes_3d.tensor, b.bboxes_3d.tensor, atol=atol, rtol=1e-4)
     assert torch.equal(a.labels_3d, b.labels_3d)
     assert a.bboxes_3d.box_dim == 9
     np.testing.assert_allclose(stream.metainfo['lidar2img'], ref.metainfo['lidar2img'],
