@@ -10,6 +10,8 @@ glue). Radar self-attention + DVA fusion are off unless ``--radar N`` (N radar p
     PYTHONPATH=.:projects/SRCF_UAV python tools/benchmark_decoder.py
     PYTHONPATH=.:projects/SRCF_UAV python tools/benchmark_decoder.py --cases 900x6 \
         --groups 4 --points 4 --threads 2
+    PYTHONPATH=.:projects/SRCF_UAV python tools/benchmark_decoder.py --cases 600x5 \
+        --out-points 32 --generator-dims 64 --radar 100     # SRCF-UAV-tiny's decoder
 """
 import argparse
 import math
@@ -39,6 +41,7 @@ def build(args, num_layers, device):
     layer = dict(embed_dims=256, num_classes=1, num_images=args.views, num_heads=8,
                  dropout=0.1, num_groups=args.groups, num_points=args.points,
                  num_levels=len(args.strides), out_points=args.out_points,
+                 generator_dims=args.generator_dims,
                  ffn_hidden=512, ffn_drop=0.1)
     if args.radar:
         layer.update(radar_attn=dict(type='RadarSelfAttention', embed_dims=256,
@@ -166,6 +169,8 @@ def main():
     p.add_argument('--groups', type=int, default=4)
     p.add_argument('--points', type=int, default=8)
     p.add_argument('--out-points', type=int, default=128)
+    p.add_argument('--generator-dims', type=int, default=None,
+                   help='low-rank mixing generators of rank r (default: full rank)')
     p.add_argument('--radar', type=int, default=0, help='N radar points (0 = image only)')
     p.add_argument('--warmup', type=int, default=2)
     p.add_argument('--repeats', type=int, default=5)
@@ -181,9 +186,10 @@ def main():
     print(f'device {device} threads {torch.get_num_threads()} torch {torch.__version__}; '
           f'B={args.batch} V={args.views} {args.height}x{args.width} strides '
           f'{args.strides} C=256 G={args.groups} P={args.points} '
-          f'Pout={args.out_points} radar={args.radar or "off"}; median of {args.repeats}')
+          f'Pout={args.out_points} r={args.generator_dims or "full"} '
+          f'radar={args.radar or "off"}; median of {args.repeats}')
     mac = AdaptiveMixing.flops_per_query(256, args.views * args.points, args.out_points,
-                                         args.groups)['total']
+                                         args.groups, args.generator_dims)['total']
     for case in args.cases:
         Q, L = (int(v) for v in case.lower().split('x'))
         total, med, totals = run_case(args, Q, L, device)

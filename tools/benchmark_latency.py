@@ -2,7 +2,7 @@
 
     python tools/benchmark_latency.py CONFIG [CONFIG ...] [--num-samples 500] [--warmup 10]
         [--device cpu|cuda] [--threads 2] [--data-root DIR] [--split test]
-        [--precision fp32 [bf16 fp16]]
+        [--precision fp32 [bf16 fp16]] [--cfg-options KEY=VALUE ...]
 
 Batch 1, forward only (``model._forward``: backbone, radar encoder, head up to the
 per-layer outputs; no data loading, no post-processing, no NMS-free decoding), after
@@ -15,7 +15,9 @@ fly. Each config runs in its own process so that its peak memory (max RSS on CPU
 the detector's parts and the decoder's sub-modules, summed per forward. ``--precision``
 times each config once per precision in the same process (same inputs): ``fp32``, or the
 forward under ``torch.autocast(device, dtype)`` with ``bf16`` / ``fp16`` (fp16 autocast is
-for CUDA); the ratio line compares the first two configs at each precision.
+for CUDA); the ratio line compares the first two configs at each precision, and each row
+also gives its forward over its own backbone + neck. ``--cfg-options`` overrides every
+config as ``mim test`` does (e.g. the decoder's settings before a change).
 """
 import argparse
 import json
@@ -32,6 +34,8 @@ import time
 from collections import defaultdict
 from typing import Dict, List
 
+from mmengine.config import DictAction
+
 REPO = osp.dirname(osp.dirname(osp.abspath(__file__)))
 sys.path.insert(0, REPO)
 
@@ -45,6 +49,7 @@ HEAD_PARTS = ('RadarImageQueryInit', 'ScaleAdaptiveSelfAttention', 'RadarSelfAtt
               'BEVFormerEncoder', 'BEVFormerDecoder', 'RCMFusionEncoder',
               'InstanceLevelFusion', 'FrustumRadarAssociation', 'PolarQueryInit',
               'LSSViewTransform', 'RayBEVSampling', 'RaySpatialTemporalSampling')
+ENCODER_PARTS = ('backbone', 'neck')     # the image encoder's rows, for the forward ratio
 PRECISIONS = ('fp32', 'bf16', 'fp16')
 AUTOCAST_DTYPES = dict(bf16='bfloat16', fp16='float16')     # torch dtype names
 
@@ -104,6 +109,8 @@ def run_one(config: str, args, out_q):
     from mmengine.utils import import_modules_from_strings
     torch.set_num_threads(args.threads)
     cfg = Config.fromfile(config)
+    if args.cfg_options:
+        cfg.merge_from_dict(args.cfg_options)
     if cfg.get('custom_imports'):
         import_modules_from_strings(**cfg.custom_imports)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
@@ -219,6 +226,11 @@ def format_table_iii(results: List[dict], header: str) -> str:
             if a is not None and b is not None:
                 lines.append(f'ratio {_label(a)} / {_label(b)}: '
                              f'{a["mean_ms"] / b["mean_ms"]:.2f}')
+    for r in results:
+        encode = sum(r['parts_ms'].get(k, 0.0) for k in ENCODER_PARTS)
+        if encode > 0:
+            lines.append(f'forward / (backbone + neck) {_label(r)}: '
+                         f'{r["mean_ms"] / encode:.2f}')
     lines.append(f'(peak memory: {results[0]["peak_kind"]})')
     for r in results:
         lines.append(f'\n{_label(r)}: per-module (ms per forward, % of the forward)')
@@ -241,6 +253,8 @@ def main():
     p.add_argument('--json', help='also write the results here')
     p.add_argument('--precision', nargs='+', default=['fp32'], choices=list(PRECISIONS),
                    help='each config is timed at each (bf16 / fp16: autocast)')
+    p.add_argument('--cfg-options', nargs='+', action=DictAction,
+                   help='override settings of every config (mmengine DictAction)')
     args = p.parse_args()
     tmp = None
     if args.data_root is None:

@@ -9,7 +9,9 @@ model = dict(
     pts_bbox_head=dict(
         query_init=dict(num_uniform=900, num_radar=0, num_proposal=0, proposal_head=None,
                         learn_uniform_boxes=True),   # SparseBEV's learnt query boxes
-        decoder=dict(layer_cfg=dict(radar_attn=None, fusion=None))))
+        # SparseBEV's own adaptive mixing: Pout = 128, full-rank generators
+        decoder=dict(layer_cfg=dict(radar_attn=None, fusion=None, out_points=128,
+                                    generator_dims=None))))
 
 _table_row = dict(method='SparseBEV-tiny', modality='Img', backbone='R-50')
 val_evaluator = dict(table_row=_table_row)

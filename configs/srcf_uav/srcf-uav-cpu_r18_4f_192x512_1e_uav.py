@@ -57,6 +57,9 @@ model = dict(
             layer_cfg=dict(
                 embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
                 num_groups=4, num_points=4, out_points=32, ffn_hidden=256,
+                # full-rank mixing generators: at C = 128, Q = 60 the mixing is ~2 % of
+                # the R18 encoder's MACs, nothing to gain from the low rank here
+                generator_dims=None,
                 radar_attn=dict(embed_dims=embed_dims, num_heads=num_heads),
                 fusion=dict(embed_dims=embed_dims, num_heads=num_heads))),
         # CenterPoint's circle NMS in BEV (2 m, the metric's middle threshold): after one

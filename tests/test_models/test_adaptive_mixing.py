@@ -22,8 +22,10 @@ def _reference(m, x, q):
     out = torch.empty_like(q)
     for b in range(B):
         for i in range(Q):
-            mc = m.channel_generator(q[b, i]).view(G, Cg, Cg)
-            sp = m.point_generator(q[b, i]).view(G, m.out_points, P)
+            g_in = q[b, i] if m.generator_dims is None else \
+                q[b, i] @ m.generator_proj.weight.T
+            mc = m.channel_generator(g_in).view(G, Cg, Cg)
+            sp = m.point_generator(g_in).view(G, m.out_points, P)
             hs = []
             for g in range(G):
                 h = F.relu(F.layer_norm(x[b, i, g] @ mc[g], (P, Cg)))
@@ -39,6 +41,47 @@ def test_shapes_and_matches_per_query_reference():
     out = m(x, q)
     assert out.shape == (2, 3, 16)
     torch.testing.assert_close(out, _reference(m, x, q), atol=1e-5, rtol=1e-4)
+
+
+def test_low_rank_generators_match_reference_and_factorise():
+    m = _mixing(generator_dims=3)
+    x, q = torch.randn(2, 3, 2, 6, 8), torch.randn(2, 3, 16)
+    torch.testing.assert_close(m(x, q), _reference(m, x, q), atol=1e-5, rtol=1e-4)
+    # the same as a full-rank mixing whose generator weights are the rank-3 products
+    full = _mixing(random_generators=False)
+    full.load_state_dict({k: v for k, v in m.state_dict().items()
+                          if not k.startswith(('generator_proj', 'channel_generator.weight',
+                                               'point_generator.weight'))}, strict=False)
+    with torch.no_grad():
+        for name in ('channel_generator', 'point_generator'):
+            w = getattr(m, name).weight @ m.generator_proj.weight      # (N, r) @ (r, C)
+            assert torch.linalg.matrix_rank(w) == 3
+            getattr(full, name).weight.copy_(w)
+            getattr(full, name).bias.copy_(getattr(m, name).bias)
+    torch.testing.assert_close(full(x, q), m(x, q), atol=1e-5, rtol=1e-4)
+    # parameters: C*r + r*(N_M + N_S) instead of C*(N_M + N_S) (biases alike)
+    n_m, n_s = 2 * 8 * 8, 2 * 5 * 6
+    assert sum(p.numel() for p in m.parameters()) - \
+        sum(p.numel() for p in full.parameters()) == 16 * 3 + 3 * (n_m + n_s) - 16 * (n_m + n_s)
+
+
+def test_low_rank_generators_learn_from_zero_init():
+    """Zero second layers: the bottleneck gets its first gradient after one step."""
+    m = _mixing(random_generators=False, generator_dims=3)
+    x, q = torch.randn(1, 4, 2, 6, 8), torch.randn(1, 4, 16)
+    target = torch.randn(1, 4, 16)
+    opt = torch.optim.SGD(m.parameters(), lr=0.1)
+    for _ in range(2):
+        opt.zero_grad()
+        (m(x, q) * target).sum().backward()
+        opt.step()
+    for name, p in m.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, name
+    m.norm = torch.nn.Identity()              # trained: the mixing depends on the query
+    xs = torch.randn(1, 1, 2, 6, 8).expand(1, 2, 2, 6, 8)
+    qs = torch.randn(1, 2, 16)
+    mixed = m(xs, qs) - qs
+    assert not torch.allclose(mixed[0, 0], mixed[0, 1], atol=1e-6)
 
 
 def test_mixing_parameters_depend_on_the_query():
@@ -67,8 +110,20 @@ def test_flops_per_query_default():
                               + 128 * 64 * 256)
 
 
+def test_flops_per_query_low_rank():
+    f = AdaptiveMixing.flops_per_query(256, 32, 32, 4, generator_dims=64)
+    assert f['generator_proj'] == 256 * 64
+    assert f['channel_generator'] == 64 * 4 * 64 * 64
+    assert f['point_generator'] == 64 * 4 * 32 * 32
+    assert f['total'] == 256 * 64 + 4 * (64 * 64 * 64 + 64 * 32 * 32 + 32 * 64 * 64
+                                         + 32 * 32 * 64 + 32 * 64 * 256)
+
+
 def test_gradcheck():
     m = _mixing(embed_dims=4, in_points=3, out_points=2, num_groups=2).double()
     x = torch.randn(1, 2, 2, 3, 2, dtype=torch.double, requires_grad=True)
     q = torch.randn(1, 2, 4, dtype=torch.double, requires_grad=True)
     assert torch.autograd.gradcheck(m, (x, q), eps=1e-6, atol=1e-5)
+    low = _mixing(embed_dims=4, in_points=3, out_points=2, num_groups=2,
+                  generator_dims=2).double()
+    assert torch.autograd.gradcheck(low, (x, q), eps=1e-6, atol=1e-5)

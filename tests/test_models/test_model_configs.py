@@ -151,6 +151,17 @@ def test_config_parses(path):
     if 'tiny' in name and 'cpu' not in name:
         assert m.img_backbone.depth == 50
         assert m.pts_bbox_head.decoder.num_layers == 5
+    # sampling points per frame and adaptive mixing: SparseBEV keeps its own mixing (Pout
+    # 128 at the paper sizes, full-rank generators); the SRCF-UAV paper rows use the
+    # leaner one; the CPU rows full rank; every row samples SparseBEV's 4 points
+    mix = (_layer(cfg).num_points, _layer(cfg).out_points, _layer(cfg).generator_dims)
+    if name.startswith('sparsebev'):
+        assert mix == ((4, 32, None) if 'cpu' in name else (4, 128, None))
+    elif 'cpu' in name:
+        assert mix == (4, 32, None)
+    else:
+        assert mix == (cfg.num_sampling_points, cfg.mixing_out_points,
+                       cfg.mixing_generator_dims) == (4, 32, 64)
     if 'small' in name:
         assert m.img_backbone.depth == 101
         assert cfg.train_dataloader.dataset.pipeline[3].final_size == (640, 1664)

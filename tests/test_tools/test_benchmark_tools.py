@@ -25,6 +25,9 @@ def test_table_iii_ratio_and_shares(load_tool):
     shares = [line.split() for line in lines if line.startswith('  ')]
     assert shares[:2] == [['backbone', '8.50', '50.0', '%'], ['neck', '1.70', '10.0', '%']]
     assert shares[2] == ['backbone', '9.50', '50.0', '%']
+    # each row's forward over its own image encoder: 17 / (8.5 + 1.7), 19 / 9.5
+    assert 'forward / (backbone + neck) srcf: 1.67' in text
+    assert 'forward / (backbone + neck) sparsebev: 2.00' in text
 
 
 def test_table_iii_per_precision_rows_and_ratios(load_tool):

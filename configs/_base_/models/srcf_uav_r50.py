@@ -15,6 +15,9 @@ num_radar_points_k = 32       # K nearest radar points of the DVA fusion
 dva_alpha = 0.5
 dva_beta = 0.5
 num_images = 4               # 4 frames x 1 camera, key first
+num_sampling_points = 4       # per group and frame, as SparseBEV (4 groups x 4 points)
+mixing_out_points = 32        # AdaptiveMixing Pout (SparseBEV: 128)
+mixing_generator_dims = 64    # low-rank mixing generators (SparseBEV: None, full rank)
 radar_in_channels = 5         # x, y, z, rcs, v_r (the dataset's radar_use_dim)
 
 # Query initialisation: Q = uniform + radar + proposals x depths (fixed). The radar and
@@ -98,7 +101,12 @@ model = dict(
                 embed_dims=embed_dims, num_classes=num_classes,
                 num_images=num_images,          # V = frames x cameras
                 num_heads=8, dropout=0.1,
-                num_groups=4, num_points=8, num_levels=num_levels, out_points=128,
+                num_groups=4, num_points=num_sampling_points, num_levels=num_levels,
+                # the leaner decoder: SparseBEV's mixing (Pout = 128, full-rank
+                # generators, Pin = 32) was 18.4 M MAC per query, ~90 % of the decoder;
+                # Pin = 16, Pout = 32 and rank-64 generators are 3.7 M
+                # (AdaptiveMixing.flops_per_query)
+                out_points=mixing_out_points, generator_dims=mixing_generator_dims,
                 ffn_hidden=512, ffn_drop=0.1,
                 radar_attn=dict(type='RadarSelfAttention', embed_dims=embed_dims,
                                 num_heads=8, dropout=0.1, pc_range=point_cloud_range),

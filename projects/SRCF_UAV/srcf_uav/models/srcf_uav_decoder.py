@@ -142,6 +142,8 @@ class SRCFUAVDecoderLayer(BaseModule):
         num_heads (int), dropout (float): query self-attention.
         num_groups, num_points, num_levels (int): sampling G, P, L.
         out_points (int): AdaptiveMixing Pout.
+        generator_dims (int, optional): AdaptiveMixing's low-rank generator width r
+            (None = SparseBEV's full-rank generators).
         ffn_hidden (int), ffn_drop (float): FFN.
         num_cls_fcs, num_reg_fcs (int): hidden Linear-LN-ReLU blocks of the branches.
         reg_norm (bool): LayerNorm in the regression branch (SparseBEV has none there).
@@ -164,6 +166,7 @@ class SRCFUAVDecoderLayer(BaseModule):
                  num_points: int = 8,
                  num_levels: int = 4,
                  out_points: int = 128,
+                 generator_dims: Optional[int] = None,
                  ffn_hidden: int = 512,
                  ffn_drop: float = 0.1,
                  num_cls_fcs: int = 2,
@@ -196,7 +199,7 @@ class SRCFUAVDecoderLayer(BaseModule):
                                                 num_levels, offset_init_range)
         self.fusion = MODELS.build(fusion) if fusion is not None else None
         self.mixing = AdaptiveMixing(embed_dims, num_images * num_points, out_points,
-                                     num_groups)
+                                     num_groups, generator_dims)
         self.ffn = nn.Sequential(
             nn.Linear(embed_dims, ffn_hidden), nn.ReLU(inplace=True), nn.Dropout(ffn_drop),
             nn.Linear(ffn_hidden, embed_dims), nn.Dropout(ffn_drop))
