@@ -7,8 +7,9 @@ import torch
 
 from srcf_uav.models.ray_utils import (camera_from_cam2img, camera_from_lidar2img,
                                        camera_to_world_dir, clip_rays_to_range, in_image,
-                                       linspace_depths, pixel_to_camera_dir, pixels_to_rays,
-                                       project_points, sample_ray_points)
+                                       inverse_3x3, linspace_depths, pixel_to_camera_dir,
+                                       pixels_to_rays, project_points, rays_from_lidar2img,
+                                       sample_ray_points)
 
 
 def make_camera(pitch_deg=30.0, yaw_deg=12.0, centre=(1.0, -2.0, 1.5),
@@ -56,6 +57,34 @@ def test_ray_projects_back_onto_pixel(flip):
     err = (uv - PIXELS.repeat_interleave(len(DEPTHS), 0)).abs().max()
     assert err < 1e-3, err
     torch.testing.assert_close(depth, DEPTHS.repeat(len(PIXELS)), atol=1e-9, rtol=0)
+
+
+def test_inverse_3x3_by_hand_and_batched():
+    m = torch.tensor([[2.0, 0.0, 1.0], [0.0, 4.0, 0.0], [0.0, 0.0, 0.5]], dtype=torch.float64)
+    # upper triangular: the inverse by hand
+    want = torch.tensor([[0.5, 0.0, -1.0], [0.0, 0.25, 0.0], [0.0, 0.0, 2.0]],
+                        dtype=torch.float64)
+    torch.testing.assert_close(inverse_3x3(m), want)
+    batch = torch.randn(5, 2, 3, 3, dtype=torch.float64) + 3 * torch.eye(3)
+    torch.testing.assert_close(inverse_3x3(batch), torch.linalg.inv(batch))
+
+
+@pytest.mark.parametrize('flip', [False, True])
+@pytest.mark.parametrize('matrix_scale', [1.0, 2.5])
+def test_rays_from_lidar2img_match_the_decomposition(flip, matrix_scale):
+    """Same origins and directions as the RQ path, for a flipped image and for a lidar2img
+    scaled as a whole (a homogeneous matrix: the depth stays metric)."""
+    cam2img, l2c, _, C_true = make_camera(flip_width=832 if flip else None)
+    lidar2img = torch.from_numpy(cam2img @ l2c)
+    o_ref, d_ref = pixels_to_rays(PIXELS, *camera_from_lidar2img(lidar2img))
+    origins, dirs = rays_from_lidar2img(PIXELS, lidar2img * matrix_scale)
+    torch.testing.assert_close(origins, o_ref, atol=1e-9, rtol=0)
+    torch.testing.assert_close(dirs, d_ref, atol=1e-9, rtol=1e-9)
+    torch.testing.assert_close(origins[0], torch.from_numpy(C_true), atol=1e-9, rtol=0)
+    # batched over cameras
+    two = torch.stack([lidar2img, lidar2img * 2])
+    o2, d2 = rays_from_lidar2img(PIXELS.expand(2, -1, -1), two)
+    torch.testing.assert_close(d2[1], d_ref, atol=1e-9, rtol=1e-9)
 
 
 def test_ray_projects_back_float32():

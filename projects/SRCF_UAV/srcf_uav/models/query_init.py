@@ -55,8 +55,8 @@ from torch import Tensor
 
 from .box_coding import denormalize_xyz, normalize_xyz
 from .proposal_head import UAVProposalHead
-from .ray_utils import (camera_from_lidar2img, meta_hw, clip_rays_to_range, in_image,
-                        linspace_depths, pixels_to_rays, project_points)
+from .ray_utils import (clip_rays_to_range, in_image, linspace_depths, meta_hw,
+                        project_points, rays_from_lidar2img)
 
 SOURCE_UNIFORM, SOURCE_RADAR, SOURCE_PROPOSAL, SOURCE_FILLED = 0, 1, 2, 3
 RADAR_RANKS = ('conf', 'snr')
@@ -340,10 +340,10 @@ class RadarImageQueryInit(BaseModule):
             scores = torch.cat([scores, scores.new_full((B, P - k), -1.0)], 1)
         centers, scores = centers[:, :P], scores[:, :P]
         valid = scores >= self.proposal_score_thr  # (B, P)
-        # rays in float64: K, R, C from the key image's lidar2img (eqs. 1-4)
+        # rays in float64 from the key image's lidar2img (eqs. 1-4, as the RQ
+        # decomposition's K, R, C give them; ray_utils.rays_from_lidar2img)
         l2i = torch.stack([_key_lidar2img(m, device) for m in metas])
-        K, Rot, C = camera_from_lidar2img(l2i)
-        origins, dirs = pixels_to_rays(centers.double(), K, Rot, C)  # (B, P, 3)
+        origins, dirs = rays_from_lidar2img(centers.double(), l2i)   # (B, P, 3)
         depths = self.depths.to(device, torch.float64)
         if self.clip_rays_to_range and self.depth_interval is not None:
             dims = (0, 1, 2) if self.proposal_mode == '3d' else (0, 1)

@@ -13,6 +13,12 @@ gives a negative ``f_x``, which eqs. 2-4 handle as they are) or read from ``cam2
 ``lidar2cam`` (``camera_from_cam2img``). Both give the same rays for the matrices the
 dataset writes (``lidar2img = cam2img @ lidar2cam``). All functions are batched over any
 leading dims and are plain torch (differentiable where it makes sense).
+
+``rays_from_lidar2img`` gives the same rays without the decomposition: with
+``lidar2img = [M | t]``, ``d = M^-1 [u, v, 1]`` and ``C = -M^-1 t`` (times the norm of
+M's last row, so that ``s`` stays the metric camera depth for a scaled matrix). Its 3x3
+inverse is written out (adjugate over determinant) because ``torch.linalg``'s QR, solve
+and inverse have no ONNX export; the query initialisation uses it, so the detector exports.
 """
 from typing import Sequence, Tuple, Union
 
@@ -77,6 +83,38 @@ def camera_from_lidar2img(lidar2img: Tensor) -> Tuple[Tensor, Tensor, Tensor]:
     K = K / K[..., 2:3, 2:3]
     C = -torch.linalg.solve(Md, t.double().unsqueeze(-1)).squeeze(-1)
     return K.to(dtype), Rot.transpose(-1, -2).to(dtype), C.to(dtype)
+
+
+def _cross(a: Tensor, b: Tensor) -> Tensor:
+    """``a x b`` over the last dim (3) with plain indexing (exports to ONNX)."""
+    return torch.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                        a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                        a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], dim=-1)
+
+
+def inverse_3x3(m: Tensor) -> Tensor:
+    """``(..., 3, 3)`` inverse as adjugate / determinant: with rows ``a, b, c`` the inverse's
+    columns are ``b x c, c x a, a x b`` over ``det = a . (b x c)``."""
+    a, b, c = m[..., 0, :], m[..., 1, :], m[..., 2, :]
+    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
+    det = (a * bc).sum(-1)[..., None, None]
+    return torch.stack([bc, ca, ab], dim=-1) / det
+
+
+def rays_from_lidar2img(uv: Tensor, lidar2img: Tensor) -> Tuple[Tensor, Tensor]:
+    """``pixels_to_rays(uv, *camera_from_lidar2img(lidar2img))`` without the RQ
+    decomposition (module docstring): pixels ``(..., N, 2)``, ``lidar2img (..., 4, 4)``
+    (or ``3 x 4``) -> origins, directions ``(..., N, 3)``; ``C + s d`` at camera depth s."""
+    M = lidar2img[..., :3, :3]
+    t = lidar2img[..., :3, 3]
+    M_inv = inverse_3x3(M)
+    scale = M[..., 2, :].norm(dim=-1)[..., None, None]             # |K_22| (1 when unscaled)
+    pix = torch.cat([uv, torch.ones_like(uv[..., :1])], dim=-1)     # (..., N, 3)
+    # products written as broadcast sums: onnxruntime fuses a float64 matmul with a
+    # transpose into an op that has no float64 kernel
+    dirs = (pix.unsqueeze(-2) * (M_inv * scale).unsqueeze(-3)).sum(-1)
+    C = -(M_inv * t.unsqueeze(-2)).sum(-1)
+    return C.unsqueeze(-2).expand_as(dirs), dirs
 
 
 # ----------------------------------------------------------------------------- rays

@@ -49,6 +49,10 @@ from .spatial_temporal_sampling import SpatialTemporalSampling
 __all__ = ['SRCFUAVDecoderLayer', 'SRCFUAVDecoder', 'decoder_geometry']
 
 
+MIN_FRAME_DT = 1e-5        # s: a shorter key -> previous frame interval counts as none
+NUMPY_DTYPES = {torch.float32: np.float32, torch.float64: np.float64}
+
+
 def _inverse_sigmoid(x: Tensor, eps: float = 1e-5) -> Tensor:
     x = x.clamp(0, 1)
     return torch.log(x.clamp(min=eps) / (1 - x).clamp(min=eps))
@@ -63,6 +67,15 @@ def _input_shape(meta: dict) -> Tuple[int, int]:
 def _stack(values, dtype) -> np.ndarray:
     return np.stack([v.detach().cpu().numpy() if isinstance(v, Tensor) else np.asarray(v)
                      for v in values]).astype(dtype)
+
+
+def _stack_tensors(values, dtype: torch.dtype, device) -> Tensor:
+    """``torch.stack`` of per-sample values, staying on the device when they are tensors
+    (the detector's metas: no device -> host -> device round trip, a sync on a GPU, and
+    a traced / exported graph keeps them as inputs), through numpy otherwise."""
+    if all(isinstance(v, Tensor) for v in values):
+        return torch.stack([v.to(device, dtype) for v in values])
+    return torch.from_numpy(_stack(values, NUMPY_DTYPES[dtype])).to(device)
 
 
 def _cams_per_frame(meta: dict, num_images: int) -> int:
@@ -90,31 +103,30 @@ def decoder_geometry(metas: Sequence[dict], device, num_images: Optional[int] = 
         history), ``pad_shape (H, W)``, ``frame_dt (B,)`` (key -> previous frame, 1 where
         there is none or it is < 1e-5), ``radar_origin (B, 3)``.
     """
-    lidar2img = torch.from_numpy(_stack([m['lidar2img'] for m in metas], np.float32))
+    lidar2img = _stack_tensors([m['lidar2img'] for m in metas], torch.float32, device)
     B, V = lidar2img.shape[:2]
     if num_images is not None:
         assert V == num_images, f'the decoder is built for {num_images} images, got {V}'
     if all('img_timestamp' in m for m in metas):
         ts = _stack([m['img_timestamp'] for m in metas], np.float64).reshape(B, V)
-        td = (ts[:, :1] - ts).astype(np.float32)
+        time_diff = torch.from_numpy((ts[:, :1] - ts).astype(np.float32)).to(device)
     elif all('time_diff' in m for m in metas):
-        td = _stack([m['time_diff'] for m in metas], np.float32).reshape(B, V)
+        time_diff = _stack_tensors([m['time_diff'] for m in metas], torch.float32,
+                                   device).reshape(B, V)
     else:
-        td = np.zeros((B, V), np.float32)
-    time_diff = torch.from_numpy(td)
+        time_diff = torch.zeros(B, V, device=device)
     num_cams = _cams_per_frame(metas[0], V)
     if V > num_cams:
-        frame_dt = time_diff[:, num_cams].clone()
-        frame_dt[frame_dt < 1e-5] = 1.0
+        frame_dt = time_diff[:, num_cams]
+        frame_dt = torch.where(frame_dt < MIN_FRAME_DT, torch.ones_like(frame_dt), frame_dt)
     else:
-        frame_dt = torch.ones(B)
+        frame_dt = torch.ones(B, device=device)
     if all(m.get('radar_origin') is not None for m in metas):
-        origin = torch.from_numpy(_stack([m['radar_origin'] for m in metas], np.float32))
+        origin = _stack_tensors([m['radar_origin'] for m in metas], torch.float32, device)
     else:
-        origin = torch.zeros(B, 3)
-    return dict(lidar2img=lidar2img.to(device), time_diff=time_diff.to(device),
-                pad_shape=_input_shape(metas[0]), frame_dt=frame_dt.to(device),
-                radar_origin=origin.reshape(B, 3).to(device))
+        origin = torch.zeros(B, 3, device=device)
+    return dict(lidar2img=lidar2img, time_diff=time_diff, pad_shape=_input_shape(metas[0]),
+                frame_dt=frame_dt, radar_origin=origin.reshape(B, 3))
 
 
 def mlp_branch(embed_dims: int, out_dims: int, num_fcs: int, norm: bool) -> nn.Sequential:
