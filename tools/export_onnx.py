@@ -2,7 +2,7 @@
 
     python tools/export_onnx.py CONFIG [--checkpoint CKPT] --data-root DIR [--split test]
         [--out work_dirs/srcf_uav.onnx] [--max-radar 128] [--num-samples 20]
-        [--threads 2] [--cfg-options k=v ...]
+        [--threads 2] [--compile] [--cfg-options k=v ...]
 
 The graph (``srcf_uav.apis.onnx_export``) takes one preprocessed sample of the config's
 test pipeline (its V frames, H x W input and radar rows padded to ``--max-radar``) and
@@ -13,6 +13,8 @@ onnxruntime and ``model.predict``. Printed: the largest difference of the raw ou
 the detections matched by count, score and box, and the median latency of each (the
 host-side decoding included in both; batch 1, ``--threads``). Without ``--checkpoint``
 the weights are random (a latency / parity check only) and every box is kept.
+``--compile`` also times ``torch.compile`` of the same tensor-only module (inductor,
+static shapes): its first call (the compilation) and its median against eager PyTorch.
 """
 import argparse
 import os
@@ -41,6 +43,8 @@ def parse_args(argv=None):
     p.add_argument('--max-radar', type=int, default=128, help='radar rows of the graph')
     p.add_argument('--num-samples', type=int, default=20)
     p.add_argument('--threads', type=int, default=2)
+    p.add_argument('--compile', action='store_true',
+                   help='also time torch.compile of the module against eager')
     p.add_argument('--cfg-options', nargs='+', action=DictAction)
     return p.parse_args(argv)
 
@@ -129,7 +133,39 @@ def main(argv=None):
     ms_ort, ms_pt = (1e3 * statistics.median(ts) for ts in (t_ort, t_pt))
     print(f'latency (median, {args.threads} threads, decoding included): onnxruntime '
           f'{ms_ort:.1f} ms, PyTorch predict {ms_pt:.1f} ms (ratio {ms_ort / ms_pt:.2f})')
-    return dict(raw_gap=raw_gap, checks=checks, ms_ort=ms_ort, ms_pt=ms_pt)
+    result = dict(raw_gap=raw_gap, checks=checks, ms_ort=ms_ort, ms_pt=ms_pt)
+    if args.compile:
+        result.update(time_compile(SRCFUAVExportModule(model, static), samples, args,
+                                   channels, export_inputs))
+    return result
+
+
+def time_compile(module, samples, args, channels, export_inputs) -> dict:
+    """Median latency of ``torch.compile(module)`` and of eager ``module`` on the samples,
+    the compiling first call apart, and the largest output difference."""
+    feeds = [export_inputs(d['inputs'], m[0], args.max_radar, channels)[0]
+             for d, m in samples]
+    compiled = torch.compile(module, dynamic=False)
+    with torch.no_grad():
+        t = time.perf_counter()
+        compiled(*feeds[0])
+        first_s = time.perf_counter() - t
+        times = {}
+        for name, f in (('eager', module), ('compiled', compiled)):
+            ts = []
+            for feed in feeds:
+                t = time.perf_counter()
+                out = f(*feed)
+                ts.append(time.perf_counter() - t)
+            times[name] = (1e3 * statistics.median(ts), out)
+    eager_out, compiled_out = times['eager'][1], times['compiled'][1]
+    gap = max(float((a - b).abs().max()) for a, b in zip(eager_out, compiled_out))
+    ms_eager, ms_comp = times['eager'][0], times['compiled'][0]
+    print(f'torch.compile: first call (compiling) {first_s:.0f} s; median eager '
+          f'{ms_eager:.1f} ms, compiled {ms_comp:.1f} ms (ratio {ms_comp / ms_eager:.2f}); '
+          f'max output gap {gap:.2e}')
+    return dict(compile_first_s=first_s, ms_eager=ms_eager, ms_compiled=ms_comp,
+                compile_gap=gap)
 
 
 if __name__ == '__main__':

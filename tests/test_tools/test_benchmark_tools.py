@@ -1,5 +1,6 @@
 """Arithmetic of the benchmark tools (latency table, decoder parts) on fixed inputs."""
 import pytest
+import torch
 
 
 def test_latency_summary_mean_median_parts(load_tool):
@@ -93,3 +94,22 @@ def test_gpu_table_iii_script_times_every_tiny_method():
                   + glob.glob(str(root / 'configs' / 'baselines' / '*tiny*.py')))
     assert sorted(listed) == tiny and len(tiny) == 6
     assert 'PRECISIONS:-fp32 fp16 bf16' in text and '--device cuda' in text
+
+
+def test_export_onnx_compare_counts_and_gaps(load_tool):
+    from mmdet3d.structures import LiDARInstance3DBoxes
+    from mmengine.structures import InstanceData
+    tool = load_tool('export_onnx')
+
+    def det(scores, x):
+        d = InstanceData()
+        d.scores_3d = torch.tensor(scores)
+        boxes = torch.zeros(len(scores), 9)
+        boxes[:, 0] = torch.tensor(x)
+        d.bboxes_3d = LiDARInstance3DBoxes(boxes, box_dim=9)
+        return d
+
+    c = tool.compare(det([0.9, 0.5], [1.0, 2.0]), det([0.9, 0.4], [1.0, 2.25]))
+    assert c['count_equal'] and c['score_gap'] == pytest.approx(0.1)
+    assert c['box_gap'] == pytest.approx(0.25)
+    assert tool.compare(det([0.9], [1.0]), det([0.9, 0.4], [1.0, 2.0]))['count_equal'] is False
