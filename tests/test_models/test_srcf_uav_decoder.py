@@ -155,6 +155,29 @@ def test_geometry_time_in_float64_and_frame_interval():
     assert one['frame_dt'].tolist() == [1.0]           # single frame: no division
 
 
+def test_geometry_of_tensor_metas_stays_in_torch():
+    """Tensor metas (the detector's, the ONNX export's) are stacked in torch: the values
+    keep their autograd history (a numpy round trip would cut it, and a traced graph would
+    freeze them) and equal the numpy path's."""
+    l2i = torch.from_numpy(lidar2img()).float().expand(3, 4, 4).clone().requires_grad_()
+    td = torch.tensor([0.0, 0.1, 0.2], requires_grad=True)
+    origin = torch.tensor([0.1, 0.0, -0.2], requires_grad=True)
+    m = [dict(lidar2img=l2i, time_diff=td, radar_origin=origin, num_cams=1,
+              pad_shape=(PAD_H, PAD_W))]
+    g = decoder_geometry(m, 'cpu')
+    assert all(g[k].requires_grad for k in ('lidar2img', 'time_diff', 'radar_origin',
+                                            'frame_dt'))
+    (g['lidar2img'].sum() + g['time_diff'].sum() + g['frame_dt'].sum()
+     + g['radar_origin'].sum()).backward()
+    assert l2i.grad is not None and td.grad[1] == 2.0     # time_diff + frame_dt = td[1]
+    as_numpy = [dict(lidar2img=l2i.detach().numpy(), time_diff=td.detach().numpy(),
+                     radar_origin=origin.detach().numpy(), num_cams=1,
+                     pad_shape=(PAD_H, PAD_W))]
+    ref = decoder_geometry(as_numpy, 'cpu')
+    for k in ('lidar2img', 'time_diff', 'frame_dt', 'radar_origin'):
+        torch.testing.assert_close(g[k].detach(), ref[k])
+
+
 def test_refinement_keeps_xyz_inside_and_codes_the_rest():
     dec = _decoder(num_layers=1)
     layer = dec.layers[0]
