@@ -11,7 +11,7 @@ glue). Radar self-attention + DVA fusion are off unless ``--radar N`` (N radar p
     PYTHONPATH=.:projects/SRCF_UAV python tools/benchmark_decoder.py --cases 900x6 \
         --groups 4 --points 4 --threads 2
     PYTHONPATH=.:projects/SRCF_UAV python tools/benchmark_decoder.py --cases 600x5 \
-        --out-points 32 --generator-dims 64 --radar 100     # SRCF-UAV-tiny's decoder
+        --points 4 --out-points 32 --generator-dims 64 --radar 100   # SRCF-UAV-tiny
 """
 import argparse
 import math
