@@ -94,17 +94,18 @@ def main(argv=None):
     channels = int(getattr(model.radar_encoder, 'in_channels', None)
                    or cfg.get(RADAR_CHANNELS_KEY))
     n = min(args.num_samples, len(dataset))
-    samples = []
+    samples, feeds = [], []          # (preprocessed data, metas), the graph's inputs
     with torch.no_grad():
         for i in range(n):
             data = model.data_preprocessor(pseudo_collate([dataset[i]]), False)
             metas = model._build_metas(data['data_samples'], data['inputs']['imgs'])
+            feed, static = export_inputs(data['inputs'], metas[0], args.max_radar, channels)
             samples.append((data, metas))
-    first_args, static = export_inputs(samples[0][0]['inputs'], samples[0][1][0],
-                                       args.max_radar, channels)
+            feeds.append(feed)
+    module = SRCFUAVExportModule(model, static)      # the split's samples share the layout
     os.makedirs(osp.dirname(osp.abspath(args.out)), exist_ok=True)
     t0 = time.perf_counter()
-    export_onnx(SRCFUAVExportModule(model, static), first_args, args.out)
+    export_onnx(module, feeds[0], args.out)
     print(f'exported {args.out} in {time.perf_counter() - t0:.1f} s '
           f'({osp.getsize(args.out) / 2 ** 20:.1f} MB)')
     opts = ort.SessionOptions()
@@ -112,8 +113,7 @@ def main(argv=None):
     sess = ort.InferenceSession(args.out, opts, providers=['CPUExecutionProvider'])
     raw_gap, checks, t_ort, t_pt = 0.0, [], [], []
     with torch.no_grad():
-        for data, metas in samples:
-            inputs, _ = export_inputs(data['inputs'], metas[0], args.max_radar, channels)
+        for (data, metas), inputs in zip(samples, feeds):
             t = time.perf_counter()
             cls, box = run_onnxruntime(args.out, inputs, session=sess)
             ours = decode_outputs(model, cls, box, metas)[0]
@@ -121,7 +121,7 @@ def main(argv=None):
             t = time.perf_counter()
             ref = model.predict(data['inputs'], data['data_samples'])[0].pred_instances_3d
             t_pt.append(time.perf_counter() - t)
-            want = SRCFUAVExportModule(model, static)(*inputs)
+            want = module(*inputs)
             raw_gap = max(raw_gap, *(float(np.abs(a - b.numpy()).max())
                                      for a, b in zip((cls, box), want)))
             checks.append(compare(ours, ref))
@@ -135,16 +135,13 @@ def main(argv=None):
           f'{ms_ort:.1f} ms, PyTorch predict {ms_pt:.1f} ms (ratio {ms_ort / ms_pt:.2f})')
     result = dict(raw_gap=raw_gap, checks=checks, ms_ort=ms_ort, ms_pt=ms_pt)
     if args.compile:
-        result.update(time_compile(SRCFUAVExportModule(model, static), samples, args,
-                                   channels, export_inputs))
+        result.update(time_compile(module, feeds))
     return result
 
 
-def time_compile(module, samples, args, channels, export_inputs) -> dict:
-    """Median latency of ``torch.compile(module)`` and of eager ``module`` on the samples,
-    the compiling first call apart, and the largest output difference."""
-    feeds = [export_inputs(d['inputs'], m[0], args.max_radar, channels)[0]
-             for d, m in samples]
+def time_compile(module, feeds) -> dict:
+    """Median latency of ``torch.compile(module)`` and of eager ``module`` on the graph
+    inputs ``feeds``, the compiling first call apart, and the largest output difference."""
     compiled = torch.compile(module, dynamic=False)
     with torch.no_grad():
         t = time.perf_counter()

@@ -66,8 +66,7 @@ def test_onnxruntime_detections_equal_predict(exported, seed, num_radar):
     moved = metas[0]['lidar2img'].clone()
     moved[:, 0, 3] += 3.0 * seed                      # a camera shifted sideways
     for s in samples:
-        s.set_metainfo(dict(lidar2img=list(moved.numpy().astype(np.float64)),
-                            img_timestamp=s.metainfo['img_timestamp'] * 1.0))
+        s.set_metainfo(dict(lidar2img=list(moved.numpy().astype(np.float64))))
     metas = model._build_metas(samples, inputs['imgs'])
     args, _ = export_inputs(inputs, metas[0], MAX_RADAR, RADAR_CHANNELS)
     cls, box = run_onnxruntime(path, args)
