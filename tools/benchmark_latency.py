@@ -126,6 +126,10 @@ def run_one(config: str, args, out_q):
     dataset = DATASETS.build(ds_cfg)
     if len(dataset) == 0:
         raise SystemExit(f'{args.data_root}: split {args.split} has no samples')
+    if 'frame_cache_size' in cfg.model:
+        # Table III times the whole forward: consecutive test samples share history
+        # frames, which the frame cache would not encode again
+        cfg.model.frame_cache_size = 0
     model = MODELS.build(cfg.model).to(args.device)
     model.eval()
     n_in = min(len(dataset), args.num_inputs)

@@ -163,6 +163,7 @@ def main(argv: Optional[List[str]] = None) -> dict:
     stride = int(conv.history_stride)
     max_gap_s = (stride + float(conv.history_gap_tolerance)) / args.fps
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
+    cfg.model.frame_cache_size = 0   # the full recompute encodes every frame of a sample
     model = MODELS.build(cfg.model).eval()
     inf = UAVStreamInferencer.from_config(cfg, model=model, max_gap_s=max_gap_s,
                                           history_stride=stride)

@@ -22,6 +22,7 @@ model = dict(
     pts_bbox_head=dict(
         type='BEVFormerHead',
         query_init=None,
+        denoising=None,      # the base's query denoising: the BEVFormer decoder has no mask
         num_frames=num_frames,
         encoder=dict(
             type='BEVFormerEncoder', pc_range=point_cloud_range, bev_h=18, bev_w=36,

@@ -12,6 +12,10 @@
 #   + one-to-many matching k = 4 (not kept)                         23.50 %
 #   + radar queries from movers only (0.5 m/s < |v_r| < v_max), ranked
 #     by SNR instead of rcs, Doppler wrapped in DVA (the base model)   36.76 %
+# then on the benchmark v2 data with the drone-median clock fallback (723 training samples,
+# `tools/run_tables.py --split val`, seed 0, the whole-frame test):
+#   the recipe above                                                25.15 %
+#   + query denoising, 10 groups (as SparseBEV / RaCFormer)          30.56 %
 # (one seed each: a single run's spread is not known here; tools/run_tables.py gives it)
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
@@ -62,6 +66,10 @@ model = dict(
                 generator_dims=None,
                 radar_attn=dict(embed_dims=embed_dims, num_heads=num_heads),
                 fusion=dict(embed_dims=embed_dims, num_heads=num_heads))),
+        # query denoising (QueryDenoising): 10 noisy copies of every GT box (centre +-1 m
+        # per axis, log size +-0.2) trained on their GT beside the matching queries;
+        # SparseBEV's and RaCFormer's extra, here +5.4 points of val mAP (above)
+        denoising=dict(num_groups=10, centre_noise=1.0, size_noise=0.2),
         # CenterPoint's circle NMS in BEV (2 m, the metric's middle threshold): after one
         # CPU epoch several near-equal boxes sit on each drone (1.47 -> 25.41 % above)
         test_cfg=dict(max_num=100, score_threshold=0.05, circle_nms_radius=2.0)))

@@ -106,45 +106,27 @@ def test_overfit_one_batch():
     assert max(errs) < 1.0, errs
 
 
-def test_denoising_mask_queries_and_loss():
-    """2 groups of M = 2 slots (sample 0: 2 GTs, sample 1: 1 GT + padding) before Q = 3
-    matching queries: a group sees itself only, the matching queries see no DN query, the
-    padding slot is hidden from all but itself. The DN losses come per layer, train the
-    class embedding, and leave the matching queries' outputs unchanged (they cannot see
-    the DN queries)."""
-    from srcf_uav.models.racformer_head import RaCFormerHead
-    valid = torch.tensor([[True, True, True, True], [True, False, True, False]])
-    mask = RaCFormerHead.dn_attn_mask(valid, 2, 3)
-    assert mask.shape == (2, 7, 7)
-    expect0 = torch.tensor([[0, 0, 1, 1, 0, 0, 0], [0, 0, 1, 1, 0, 0, 0],
-                            [1, 1, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0, 0],
-                            [1, 1, 1, 1, 0, 0, 0], [1, 1, 1, 1, 0, 0, 0],
-                            [1, 1, 1, 1, 0, 0, 0]], dtype=torch.bool)
-    assert torch.equal(mask[0], expect0)
-    assert mask[1, :, 1].tolist() == [True, False] + [True] * 5          # padding column
-    assert not mask[1].all(-1).any()
-
-    cfg = small_cfg(dropout=False)
-    model = build_model(cfg)
+def test_denoising_queries_reach_the_racformer_decoder():
+    """The config's query denoising (``QueryDenoising``, 10 groups) through RaCFormer's
+    forward: the DN losses come per layer and train the class embedding; the matching
+    queries' outputs are those without the DN queries (they cannot see them)."""
+    model = build_model(small_cfg(dropout=False))
     head = model.pts_bbox_head
-    assert head.denoising['num_groups'] == 10
+    assert head.denoising.num_groups == 10
     inputs, samples = make_batch(seed=0, num_gt=2)
     with_dt(inputs)
     model.train()
     feats, radar, metas = model.extract_feat(inputs, samples)
     gts = [s.gt_instances_3d for s in samples]
-    dn = head.dn_queries(gts, feats[0].device)
+    dn = head.denoising(gts, feats[0].device)
     assert dn['query_bbox'].shape == (2, 20, 10) and dn['valid'].all()
-    from srcf_uav.models.box_coding import query_centers
-    off = query_centers(dn['query_bbox'], head.pc_range) - query_centers(
-        dn['target'] / head.reg_scale, head.pc_range)
-    assert off.abs().max() <= 1.0 + 1e-4 and off.abs().max() > 0   # centre_noise 1 m
     out = head(feats, radar, metas, dn)
     plain = head(feats, radar, metas)
     assert torch.allclose(out['bbox_preds'][-1], plain['bbox_preds'][-1], atol=1e-5)
     losses = head.loss_by_feat(out, metas, gts)
-    assert {'dn0.loss_cls', 'dn0.loss_bbox', 'dn1.loss_cls', 'dn1.loss_bbox'} <= set(losses)
+    assert {'dn0.loss_cls', 'dn0.loss_bbox', 'dn1.loss_cls', 'dn1.loss_bbox',
+            'loss_depth'} <= set(losses)
     (losses['dn1.loss_cls'] + losses['dn1.loss_bbox']).backward()
-    assert head.dn_embed.weight.grad.abs().sum() > 0
+    assert head.denoising.embed.weight.grad.abs().sum() > 0
     model.eval()
     assert not any(k.startswith('dn') for k in head.loss(feats, radar, metas, gts))

@@ -56,6 +56,9 @@ model = dict(
     # assume ImageNet weights: on random weights they would freeze noise).
     backbone_checkpoint=None,
     scratch_backbone=dict(frozen_stages=-1, norm_eval=False),
+    # outside training, keep the FPN levels of the last 2 x 4 frames: consecutive test
+    # samples of a recording share history frames (FrameFeatureCache; 0 = off)
+    frame_cache_size=8,
     img_backbone=dict(
         type='mmdet.ResNet', depth=50, num_stages=4, out_indices=(0, 1, 2, 3),
         frozen_stages=1, norm_cfg=dict(type='BN', requires_grad=True), norm_eval=True,

@@ -71,7 +71,7 @@ class SRCFUAVExportModule(nn.Module):
         model = self.model
         metas = self.metas(lidar2img, time_diff, radar_origin)
         num_cams = int(self.static_meta.get('num_cams') or model.num_cams)
-        feats = model.extract_img_feat(imgs, num_cams)
+        feats = model.extract_img_feat(imgs, num_cams, use_cache=False)
         out = model.pts_bbox_head(feats, self.radar(radar_points, num_radar), metas)
         return out['cls_scores'][-1], out['bbox_preds'][-1]
 

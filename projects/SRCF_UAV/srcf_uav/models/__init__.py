@@ -15,6 +15,7 @@ from .nms_free_coder import NMSFreeBBoxCoder
 from .polar_hungarian_assigner import PolarHungarianAssigner3D
 from .polar_query_init import PolarQueryInit
 from .proposal_head import UAVProposalHead
+from .query_denoising import QueryDenoising
 from .query_init import RadarImageQueryInit
 from .racformer_decoder import RaCFormerDecoder, RaCFormerDecoderLayer
 from .racformer_head import RaCFormerHead
@@ -39,7 +40,7 @@ from .temporal_self_attention import TemporalSelfAttention
 
 __all__ = [
     'AdaptiveMixing', 'DVAFusion', 'UAVHungarianAssigner3D', 'NMSFreeBBoxCoder',
-    'UAVProposalHead', 'RadarImageQueryInit', 'RadarFeatures', 'RadarMLPEncoder',
+    'UAVProposalHead', 'QueryDenoising', 'RadarImageQueryInit', 'RadarFeatures', 'RadarMLPEncoder',
     'RadarCrossAttentionFusion', 'RARFusion', 'RadarSelfAttention',
     'ScaleAdaptiveSelfAttention', 'SpatialTemporalSampling', 'SRCFUAV', 'SRCFUAVDecoder',
     'SRCFUAVDecoderLayer', 'SRCFUAVHead', 'box_coding', 'ray_utils', 'CenterFusionHead',

@@ -55,6 +55,8 @@ class BEVFormerHead(SRCFUAVHead):
         assert num_frames is None or num_frames >= 1, num_frames
         self.num_frames = num_frames
 
+    supports_denoising = False   # the deformable DETR decoder takes no query mask
+
     def forward(self, mlvl_feats: List[Tensor], radar, metas: List[dict]) -> dict:
         """Args:
             mlvl_feats (list[Tensor]): per level ``(B, V, C, H_l, W_l)``.

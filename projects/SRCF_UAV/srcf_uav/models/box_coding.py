@@ -27,6 +27,8 @@ BOX_DIM = 9
 
 # index names of the query space, for readers of the other modules
 CX, CY, CZ, LOG_W, LOG_L, LOG_H, SIN, COS, VX, VY = range(10)
+CENTER = slice(CX, CZ + 1)          # (cx_n, cy_n, cz_n)
+LOG_SIZE = slice(LOG_W, LOG_H + 1)  # (log w, log l, log h)
 
 
 def _range_tensor(pc_range: PcRange, like: Tensor) -> Tensor:

@@ -14,6 +14,7 @@ from mmdet3d.models.detectors import Base3DDetector
 from mmdet3d.registry import MODELS
 from mmdet3d.structures import Det3DDataSample
 
+from .frame_feature_cache import FrameFeatureCache
 from .ray_utils import shape_hw
 
 
@@ -50,6 +51,11 @@ class SRCFUAV(Base3DDetector):
         scratch_backbone (dict, optional): backbone settings applied when there is no
             checkpoint (e.g. ``frozen_stages=-1, norm_eval=False``: freezing a random stem
             or random BatchNorm statistics would not train).
+        frame_cache_size (int): 0 = off; else, outside training, the FPN levels of the
+            last this many encoded frames are kept and an input image equal to one of them
+            is not encoded again (``FrameFeatureCache``): consecutive test samples of a
+            recording share history frames. Cleared by ``train()`` and
+            ``load_state_dict``.
         data_preprocessor (dict): ``Det3DDataPreprocessor`` config (the dataset config's
             ``img_data_preprocessor``).
         train_cfg / test_cfg (dict, optional): mmdet3d-style; ``train_cfg['pts']`` /
@@ -65,6 +71,7 @@ class SRCFUAV(Base3DDetector):
                  num_cams: int = 1,
                  backbone_checkpoint: Optional[str] = None,
                  scratch_backbone: Optional[dict] = None,
+                 frame_cache_size: int = 0,
                  data_preprocessor: Optional[dict] = None,
                  train_cfg: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
@@ -88,20 +95,37 @@ class SRCFUAV(Base3DDetector):
         self.num_cams = num_cams
         self.train_cfg = train_cfg
         self.test_cfg = test_cfg
+        self.frame_cache = FrameFeatureCache(frame_cache_size) if frame_cache_size else None
+
+    def train(self, mode: bool = True):
+        """As ``nn.Module.train``; also empties the frame cache (the weights may change)."""
+        if self.frame_cache is not None:
+            self.frame_cache.clear()
+        return super().train(mode)
+
+    def load_state_dict(self, *args, **kwargs):
+        if self.frame_cache is not None:
+            self.frame_cache.clear()
+        return super().load_state_dict(*args, **kwargs)
 
     # ------------------------------------------------------------------ features
     def _encode_images(self, imgs: Tensor) -> List[Tensor]:
         """(M, 3, H, W) -> FPN levels [(M, C, H_l, W_l)]."""
         return list(self.img_neck(self.img_backbone(imgs)))
 
-    def extract_img_feat(self, imgs: Tensor, num_key_views: int) -> List[Tensor]:
+    def extract_img_feat(self, imgs: Tensor, num_key_views: int,
+                         use_cache: bool = True) -> List[Tensor]:
         """``imgs (B, V, 3, H, W)`` -> per level ``(B, V, C, H_l, W_l)`` (shared weights).
 
         With ``stop_prev_grad`` in training, views ``num_key_views..`` run without
         gradients and with the image encoder in eval mode (see the class docstring).
+        Outside training the frame cache (``frame_cache_size``) serves the images it
+        holds, unless ``use_cache=False`` (a traced graph must encode every image).
         """
         B, V = imgs.shape[:2]
         k = min(num_key_views, V)
+        if use_cache and self.frame_cache is not None and not self.training:
+            return self._encode_cached(imgs)
         if self.stop_prev_grad and self.training and k < V:
             key = self._encode_images(imgs[:, :k].flatten(0, 1))
             was_bb, was_neck = self.img_backbone.training, self.img_neck.training
@@ -116,6 +140,32 @@ class SRCFUAV(Base3DDetector):
                     for kf, pf in zip(key, prev)]
         feats = self._encode_images(imgs.flatten(0, 1))
         return [f.unflatten(0, (B, V)) for f in feats]
+
+    def _encode_cached(self, imgs: Tensor) -> List[Tensor]:
+        """``imgs (B, V, 3, H, W)`` -> per level ``(B, V, C, H_l, W_l)``, encoding only the
+        images the frame cache does not hold (in one batch)."""
+        B, V = imgs.shape[:2]
+        flat = imgs.flatten(0, 1)
+        cache = self.frame_cache
+        fps = [cache.fingerprint(im) for im in flat]
+        per_img = [cache.get(im, fp) for im, fp in zip(flat, fps)]
+        missing, alias = [], {}          # alias: a repeat of an image already missing
+        for i, f in enumerate(per_img):
+            if f is None:
+                same = [m for m in missing if fps[m] == fps[i] and torch.equal(flat[m], flat[i])]
+                if same:
+                    alias[i] = same[0]
+                else:
+                    missing.append(i)
+        if missing:
+            new = self._encode_images(flat[missing])
+            for j, i in enumerate(missing):
+                per_img[i] = [lvl[j] for lvl in new]
+                cache.put(flat[i], per_img[i], fps[i])
+        for i, m in alias.items():
+            per_img[i] = per_img[m]
+        return [torch.stack([f[lvl] for f in per_img]).unflatten(0, (B, V))
+                for lvl in range(len(per_img[0]))]
 
     def extract_radar_feat(self, points: Optional[List[Tensor]]):
         if self.radar_encoder is None or points is None:

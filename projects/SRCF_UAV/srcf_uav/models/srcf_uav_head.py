@@ -4,7 +4,10 @@ forward: ``query_init(key feats, radar, metas)`` -> initial queries; ``decoder(.
 per-layer ``cls_scores [(B, Q, C)]`` and ``bbox_preds [(B, Q, 10)]`` (query space).
 loss: Hungarian matching per layer and sample, sigmoid focal classification loss and a
 weighted L1 box loss on every layer (``d{i}.loss_*`` for the auxiliary layers,
-``loss_cls`` / ``loss_bbox`` for the last), plus the proposal network's loss.
+``loss_cls`` / ``loss_bbox`` for the last), plus the proposal network's loss; with
+``denoising`` (``QueryDenoising``, training only) noisy GT queries ride in front of the
+matching queries, hidden from them, each trained on its own GT with the same focal + L1
+losses on every layer (``dn{i}.loss_cls`` / ``dn{i}.loss_bbox``).
 predict: the last layer through ``NMSFreeBBoxCoder``.
 
 Regression space of the L1 loss and the matching cost: the query space of
@@ -25,7 +28,7 @@ from torch import Tensor
 
 from mmdet3d.registry import MODELS, TASK_UTILS
 
-from .box_coding import lidar_to_query
+from .box_coding import QUERY_DIM, lidar_to_query
 from .srcf_uav_decoder import decoder_geometry
 
 
@@ -58,7 +61,13 @@ class SRCFUAVHead(BaseModule):
             the price of duplicates that the coder's ``circle_nms_radius`` removes.
         test_cfg (dict): ``max_num``, ``score_threshold``, ``post_center_range``,
             ``circle_nms_radius`` (the coder's).
+        denoising (dict or None): ``QueryDenoising`` config (``num_groups``,
+            ``centre_noise``, ``size_noise``; ``type`` / ``num_classes`` / ``pc_range`` /
+            ``embed_dims`` filled from the head and ``query_init``); None = off.
     """
+
+    # a subclass whose decoder takes no self-attention mask sets False (``denoising``)
+    supports_denoising = True
 
     def __init__(self,
                  num_classes: int,
@@ -75,6 +84,7 @@ class SRCFUAVHead(BaseModule):
                  bbox_coder: dict = dict(type='NMSFreeBBoxCoder'),
                  train_cfg: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
+                 denoising: Optional[dict] = None,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         self.num_classes = num_classes
@@ -113,9 +123,22 @@ class SRCFUAVHead(BaseModule):
             if key in self.test_cfg:
                 coder[key] = self.test_cfg[key]
         self.bbox_coder = TASK_UTILS.build(coder)
+        self.denoising = None
+        if denoising:
+            if not self.supports_denoising:
+                raise ValueError(f'{type(self).__name__} has no query denoising: its '
+                                 'decoder takes no self-attention mask (set denoising=None)')
+            dn = dict(denoising)
+            dn.setdefault('type', 'QueryDenoising')
+            dn.setdefault('num_classes', num_classes)
+            dn.setdefault('pc_range', self.pc_range)
+            if self.query_init is not None:
+                dn.setdefault('embed_dims', self.query_init.embed_dims)
+            self.denoising = MODELS.build(dn)
 
     # ------------------------------------------------------------------ forward
-    def forward(self, mlvl_feats: List[Tensor], radar, metas: List[dict]) -> dict:
+    def forward(self, mlvl_feats: List[Tensor], radar, metas: List[dict],
+                dn: Optional[dict] = None) -> dict:
         """Args:
             mlvl_feats (list[Tensor]): per FPN level ``(B, V, C, H_l, W_l)``, key frame's
                 camera(s) first.
@@ -123,18 +146,61 @@ class SRCFUAVHead(BaseModule):
             metas (list[dict]): per sample, the metainfo plus the tensors the modules use
                 (``lidar2img`` (V, 4, 4), ``time_diff`` (V,), ``radar_origin`` (3,)),
                 see ``SRCFUAV._build_metas``.
+            dn (dict, optional): ``QueryDenoising`` output (training).
 
         Returns:
-            dict: ``cls_scores`` / ``bbox_preds`` per-layer lists, ``init`` (the
-            query_init output, incl. ``proposal``).
+            dict: ``cls_scores`` / ``bbox_preds`` per-layer lists of the matching queries,
+            ``init`` (the query_init output, incl. ``proposal``); with ``dn`` also ``dn``
+            and its ``dn_cls_scores`` / ``dn_bbox_preds`` per layer.
         """
         key_feats = [f[:, 0] for f in mlvl_feats]
         init = self.query_init(key_feats, radar, metas)
         geometry = self.geometry(metas, init['query_bbox'].device)
+        query_bbox, query_feat, attn_mask, num_dn = self.with_dn(
+            dn, init['query_bbox'], init['query_feat'])
         cls_scores, bbox_preds = self.decoder(
-            query_bbox=init['query_bbox'], query_feat=init['query_feat'],
-            mlvl_feats=mlvl_feats, radar=radar, metas=metas, geometry=geometry)
-        return dict(cls_scores=cls_scores, bbox_preds=bbox_preds, init=init)
+            query_bbox=query_bbox, query_feat=query_feat, mlvl_feats=mlvl_feats,
+            radar=radar, metas=metas, geometry=geometry, attn_mask=attn_mask)
+        return self.split_dn(dict(init=init), cls_scores, bbox_preds, dn, num_dn)
+
+    # ------------------------------------------------------------------ denoising
+    def with_dn(self, dn: Optional[dict], query_bbox: Tensor, query_feat: Tensor
+                ) -> Tuple[Tensor, Tensor, Optional[Tensor], int]:
+        """The decoder's queries and self-attention mask: ``QueryDenoising.prepend``."""
+        if dn is None:
+            return query_bbox, query_feat, None, 0
+        return self.denoising.prepend(dn, query_bbox, query_feat)
+
+    @staticmethod
+    def split_dn(out: dict, cls_scores: List[Tensor], bbox_preds: List[Tensor],
+                 dn: Optional[dict], num_dn: int) -> dict:
+        """``out`` with the matching queries' ``cls_scores`` / ``bbox_preds`` per layer
+        and, with ``dn``, the first ``num_dn`` (the DN queries') as ``dn_*``."""
+        out.update(cls_scores=[c[:, num_dn:] for c in cls_scores],
+                   bbox_preds=[b[:, num_dn:] for b in bbox_preds])
+        if dn is not None:
+            out.update(dn=dn, dn_cls_scores=[c[:, :num_dn] for c in cls_scores],
+                       dn_bbox_preds=[b[:, :num_dn] for b in bbox_preds])
+        return out
+
+    def dn_loss(self, out: dict) -> Dict[str, Tensor]:
+        """Focal + L1 of the denoising queries on every layer, each on its own GT (fp32)."""
+        dn = out['dn']
+        valid = dn['valid'].reshape(-1)
+        labels = torch.where(valid, dn['labels'].reshape(-1),
+                             torch.full_like(valid, self.num_classes, dtype=torch.long))
+        num = max(float(valid.sum()), 1.0)
+        weights = valid[:, None].float() * self.code_weights
+        target = self._to_reg(dn['target'].reshape(-1, QUERY_DIM))
+        losses = dict()
+        for i, (c, b) in enumerate(zip(out['dn_cls_scores'], out['dn_bbox_preds'])):
+            c = c.float().reshape(-1, self.num_classes)
+            pred = self._to_reg(b.float().reshape(-1, b.shape[-1]))
+            losses[f'dn{i}.loss_cls'] = self.loss_cls(c, labels, valid.float(),
+                                                      avg_factor=num)
+            losses[f'dn{i}.loss_bbox'] = self.loss_bbox(pred, target, weights,
+                                                        avg_factor=num)
+        return losses
 
     def geometry(self, metas: List[dict], device) -> dict:
         """Per-batch projection and timing tensors for the decoder (``decoder_geometry``)."""
@@ -197,7 +263,12 @@ class SRCFUAVHead(BaseModule):
     def loss(self, mlvl_feats: List[Tensor], radar, metas: List[dict],
              batch_gt_instances_3d: List[InstanceData],
              batch_gt_instances: Optional[List[InstanceData]] = None) -> Dict[str, Tensor]:
-        out = self(mlvl_feats, radar, metas)
+        dn = None
+        if self.denoising is not None and self.training:
+            dn = self.denoising(batch_gt_instances_3d, mlvl_feats[0].device)
+        # a head without denoising (supports_denoising=False) has no ``dn`` argument
+        out = self(mlvl_feats, radar, metas) if dn is None else self(mlvl_feats, radar,
+                                                                      metas, dn=dn)
         return self.loss_by_feat(out, metas, batch_gt_instances_3d, batch_gt_instances)
 
     def loss_by_feat(self, out: dict, metas: List[dict],
@@ -245,6 +316,8 @@ class SRCFUAVHead(BaseModule):
             gts_2d = [self._valid_2d(g, device) for g in batch_gt_instances]
             for k, v in self.query_init.loss(proposal, gts_2d, metas).items():
                 losses[k if k.startswith('proposal') else f'proposal.{k}'] = v
+        if out.get('dn') is not None:
+            losses.update(self.dn_loss(out))
         self._check_finite(losses, metas)
         return losses
 
