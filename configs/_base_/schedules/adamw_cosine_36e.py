@@ -23,8 +23,10 @@ param_scheduler = [
 ]
 
 train_cfg = dict(type='UAVEpochBasedTrainLoop', max_epochs=max_epochs, val_interval=max_epochs)
-val_cfg = dict(type='ValLoop')
-test_cfg = dict(type='TestLoop')
+# mmengine's loops; `fp16=True` (bf16 autocast on a CPU) falls back to fp32 on a CPU that
+# would emulate bf16 (--cfg-options test_cfg.fp16=True)
+val_cfg = dict(type='UAVValLoop')
+test_cfg = dict(type='UAVTestLoop')
 
 # total batch 16 = 2 GPUs x 8: lets `--auto-scale-lr` rescale lr for another total batch
 auto_scale_lr = dict(enable=False, base_batch_size=16)
