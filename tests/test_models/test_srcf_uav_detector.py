@@ -95,19 +95,19 @@ def _no_dropout(cfg):
 
 
 def test_learns_to_place_boxes():
-    """Fast learning check (default run, ~30 s): from seed 0, 120 AdamW steps on 2 tiny
+    """Fast learning check (default run, ~40 s): from seed 0, 160 AdamW steps on 2 tiny
     samples (32 x 96 images, one drone each, radar around it) bring the top-scored box of
-    each sample from 33 / 32 m to within 1 m of its GT centre (measured with the CPU
-    config's GroupNorm backbone and mover-only radar queries: 0.63 / 0.14 m in December
-    2026, 0.19 / 0.10 m when the test was written; after 90 steps one sample was 10.7 m
-    off). With the box loss switched off the top boxes end metres away
-    (``tools/mutation_check.py --only 'box loss'``). The seed is part of the test: other
-    seeds need other step counts."""
+    each sample from 27 / 21 m to within 1 m of its GT centre (measured with the CPU
+    config's GroupNorm backbone, mover-only radar queries and 10 query-denoising groups:
+    0.10 / 0.02 m; with denoising 120 steps left one sample 9.0 m off, without it 120
+    steps gave 0.63 / 0.14 m). With the box loss switched off the top boxes end metres
+    away (``tools/mutation_check.py --only 'box loss'``). The seed is part of the test:
+    other seeds need other step counts."""
     model = build_model(_no_dropout(small_model_cfg()), seed=0)
     model.pts_bbox_head.bbox_coder.score_threshold = None    # the top box, whatever it scores
     inputs, samples = make_batch(seed=1, h=32, w=96, empty_radar=())
     before = top_box_errors(model, inputs, samples)
-    hist = train_steps(model, inputs, samples, steps=120, lr=1e-3, decay_at=0.6)
+    hist = train_steps(model, inputs, samples, steps=160, lr=1e-3, decay_at=0.6)
     after = top_box_errors(model, inputs, samples)
     assert min(before) > 5.0, before                        # not placed by initialisation
     assert max(after) < 1.0, (before, after)
