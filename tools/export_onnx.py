@@ -63,6 +63,9 @@ def build(args):
                   ann_file=f'uav_infos_{args.split}.pkl', test_mode=True,
                   pipeline=cfg.test_pipeline)
     dataset = DATASETS.build(ds_cfg)
+    # PyTorch's reference predict encodes every frame, as the graph does: consecutive test
+    # samples share history frames, which the frame cache would serve (and flatter its time)
+    cfg.model.frame_cache_size = 0
     model = MODELS.build(cfg.model)
     if args.checkpoint:
         load_checkpoint(model, args.checkpoint, map_location='cpu')
