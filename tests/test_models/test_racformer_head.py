@@ -89,6 +89,36 @@ def test_without_radar_encoder():
     assert torch.isfinite(sum(losses.values()))
 
 
+def test_use_radar_bev_false_zeroes_only_the_decoder_radar_branch():
+    """``use_radar_bev=False``: the decoder's radar BEV input is None (zeros), the LSS BEV
+    (radar-painted) is unchanged, the predictions change, and the radar encoder gets no
+    gradient through the decoder's radar branch but still one through the LSS depth net."""
+    cfg = small_cfg(dropout=False)
+    model = build_model(cfg, seed=0)
+    cfg_off = copy.deepcopy(cfg)
+    cfg_off.pts_bbox_head.use_radar_bev = False
+    off = build_model(cfg_off, seed=0)
+    off.load_state_dict(model.state_dict())
+    inputs, samples = make_batch(seed=0, empty_radar=())
+    with_dt(inputs)
+    outs = []
+    for m in (model, off):
+        m.eval()
+        with torch.no_grad():
+            feats, radar, metas = m.extract_feat(inputs, samples)
+            outs.append(m.pts_bbox_head(feats, radar, metas))
+    on_out, off_out = outs
+    assert on_out['bevs']['radar'] is not None and off_out['bevs']['radar'] is None
+    assert torch.allclose(on_out['bevs']['lss'], off_out['bevs']['lss'])
+    assert not torch.allclose(on_out['bbox_preds'][-1], off_out['bbox_preds'][-1])
+    off.train()
+    losses = off.loss(inputs, samples)
+    sum(v for k, v in losses.items() if 'loss' in k).backward()
+    bev_convs = [p.grad for n, p in off.radar_encoder.named_parameters()
+                 if n.startswith('temporal')]
+    assert bev_convs and all(g is None or g.abs().sum() == 0 for g in bev_convs)
+
+
 @pytest.mark.slow
 def test_overfit_one_batch():
     """2 tiny samples (48 x 128, one drone each, radar around it): 120 AdamW steps (lr

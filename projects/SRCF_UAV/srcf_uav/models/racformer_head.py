@@ -34,16 +34,21 @@ class RaCFormerHead(SRCFUAVHead):
     a ``RaCFormerDecoder``):
         view_transform (dict): ``LSSViewTransform`` config.
         loss_depth (dict or None): the depth loss (None = off).
+        use_radar_bev (bool): sample the radar pillar BEV in the decoder (False: the
+            decoder's radar branch gets zeros, as without radar, while the radar points
+            still paint the LSS depth net; the ablation of that branch alone).
     """
 
     def __init__(self,
                  view_transform: dict,
                  loss_depth: Optional[dict] = dict(type='mmdet.CrossEntropyLoss',
                                                    use_sigmoid=False, loss_weight=2.0),
+                 use_radar_bev: bool = True,
                  **kwargs) -> None:
         super().__init__(**kwargs)
         self.view_transform = MODELS.build(view_transform)
         self.loss_depth = MODELS.build(loss_depth) if loss_depth is not None else None
+        self.use_radar_bev = use_radar_bev
 
     # ------------------------------------------------------------------ forward
     def forward(self, mlvl_feats: List[Tensor], radar, metas: List[dict],
@@ -62,7 +67,8 @@ class RaCFormerHead(SRCFUAVHead):
         geometry['polar'] = init['polar']
         lss = self.view_transform(key_feats, geometry['lidar2img'][:, 0],
                                   geometry['pad_shape'], radar)
-        bevs = dict(lss=lss['bev'], radar=getattr(radar, 'bev', None))
+        radar_bev = getattr(radar, 'bev', None) if self.use_radar_bev else None
+        bevs = dict(lss=lss['bev'], radar=radar_bev)
         query_bbox, query_feat, attn_mask, num_dn = self.with_dn(
             dn, init['query_bbox'], init['query_feat'])
         cls_scores, bbox_preds = self.decoder(
