@@ -16,7 +16,11 @@
 # `tools/run_tables.py --split val`, seed 0, the whole-frame test):
 #   the recipe above                                                25.15 %
 #   + query denoising, 10 groups (as SparseBEV / RaCFormer)          30.56 %
-# (one seed each: a single run's spread is not known here; tools/run_tables.py gives it)
+# (one seed each; tools/run_tables.py gives the spread.) Then, not kept (val, seeds 0 / 1):
+#   lr 1e-3 (kept) / 2e-3 / 3e-3: 30.56, 44.52 / 45.37, 31.70 / 34.51 % mAP, i.e. five runs
+#   of nearly one recipe span 30.6-45.4 % (std 7.1): no lr effect can be told from that
+#   EMA of the weights (mmengine EMAHook, momentum 0.02 from iteration 100), the same
+#   run's raw weights against its EMA: 30.56 -> 30.93 (lr 1e-3), 45.37 -> 44.86 (2e-3)
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 embed_dims = 128
