@@ -4,6 +4,7 @@ import copy
 
 import pytest
 import torch
+from mmengine.runner.checkpoint import load_state_dict as mmengine_load_state_dict
 
 from _detector_factory import build_model, make_batch, small_model_cfg
 from srcf_uav.models.frame_feature_cache import FrameFeatureCache
@@ -49,7 +50,8 @@ def test_detector_encodes_a_shared_frame_once_and_predicts_the_same():
     """Sample 1 = frames (e, f, a, b) after sample 0 = (a, b, c, d), as consecutive test
     samples of a recording (key frames every second camera frame): with the cache only e
     and f are encoded for sample 1; the detections equal the uncached model's. train()
-    empties the cache, training never uses it, load_state_dict empties it."""
+    empties the cache, training never uses it, loading weights (torch's or mmengine's
+    loader) empties it."""
     cfg = small_model_cfg()
     cfg.frame_cache_size = 8
     model = build_model(cfg).eval()
@@ -83,6 +85,12 @@ def test_detector_encodes_a_shared_frame_once_and_predicts_the_same():
         model.predict(first, copy.deepcopy(samples[:1]))
     assert len(model.frame_cache) == 4
     model.load_state_dict(plain.state_dict())
+    assert len(model.frame_cache) == 0
+    # mmengine's loader (load_checkpoint, the runner) bypasses nn.Module.load_state_dict
+    with torch.no_grad():
+        model.predict(first, copy.deepcopy(samples[:1]))
+    assert len(model.frame_cache) == 4
+    mmengine_load_state_dict(model, plain.state_dict())
     assert len(model.frame_cache) == 0
 
 

@@ -103,10 +103,13 @@ class SRCFUAV(Base3DDetector):
             self.frame_cache.clear()
         return super().train(mode)
 
-    def load_state_dict(self, *args, **kwargs):
+    def _load_from_state_dict(self, *args, **kwargs):
+        """Empties the frame cache when weights are loaded: here rather than in
+        ``load_state_dict``, because mmengine's ``load_checkpoint`` calls each module's
+        ``_load_from_state_dict`` directly (``torch``'s ``load_state_dict`` does too)."""
         if self.frame_cache is not None:
             self.frame_cache.clear()
-        return super().load_state_dict(*args, **kwargs)
+        return super()._load_from_state_dict(*args, **kwargs)
 
     # ------------------------------------------------------------------ features
     def _encode_images(self, imgs: Tensor) -> List[Tensor]:
