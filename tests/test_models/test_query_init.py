@@ -12,7 +12,8 @@ from mmengine.structures import InstanceData
 from srcf_uav.models.box_coding import query_centers
 from srcf_uav.models.proposal_head import UAVProposalHead
 from srcf_uav.models.query_init import (SOURCE_FILLED, SOURCE_PROPOSAL, SOURCE_RADAR,
-                                        SOURCE_UNIFORM, RadarImageQueryInit, bev_grid)
+                                        SOURCE_UNIFORM, RadarImageQueryInit, bev_grid,
+                                        heatmap_at_points)
 from srcf_uav.models.ray_utils import project_points
 
 PC_RANGE = (-20.0, -10.0, -2.0, 20.0, 40.0, 15.0)
@@ -345,6 +346,48 @@ def test_gradients_to_embeddings_pe_and_proposal_head():
         assert p.grad is not None and p.grad.abs().sum() > 0, name
     assert feats[0].grad.abs().sum() > 0  # reaches the image features (backbone)
     assert out['query_bbox'].grad_fn is None  # positions carry no gradient
+
+
+# ----------------------------------------------------------------------------- heatmap prior
+def test_heatmap_at_points_by_hand():
+    """A 4 x 8 heatmap (stride 8 on a 32 x 64 input), 0.8 in cell (row 1, col 5), read
+    through a camera with the platform frame as its own (fx = fy = 10, c = (32, 16)):
+    (6, -2, 5) projects to pixel (44, 12), that cell's centre -> 0.8; (4, -2, 5) to (40, 12),
+    half-way to the zero cell beside it -> 0.4; (-20, 0, 5) to (-8, 16), outside -> 0;
+    (6, -2, -5) is behind the camera -> 0."""
+    hm = torch.zeros(1, 1, 4, 8)
+    hm[0, 0, 1, 5] = 0.8
+    l2i = torch.tensor([[10.0, 0, 32, 0], [0, 10, 16, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    xyz = torch.tensor([[[6.0, -2, 5], [4, -2, 5], [-20, 0, 5], [6, -2, -5]]])
+    got = heatmap_at_points(hm, xyz, l2i[None], (32, 64))
+    assert torch.allclose(got, torch.tensor([[0.8, 0.4, 0.0, 0.0]]), atol=1e-6)
+    two = torch.cat([hm, torch.full_like(hm, 0.1)], 1)    # the max over classes
+    assert torch.allclose(heatmap_at_points(two, xyz, l2i[None], (32, 64)),
+                          torch.tensor([[0.8, 0.45, 0.0, 0.0]]), atol=1e-6)
+
+
+def test_heatmap_prior_starts_neutral_and_learns():
+    m = build(num_uniform=4, num_radar=3, num_proposal=8, proposal_head=HEAD)
+    p = build(num_uniform=4, num_radar=3, num_proposal=8, proposal_head=HEAD,
+              heatmap_prior=True)
+    p.init_weights()
+    missing, unexpected = p.load_state_dict(m.state_dict(), strict=False)
+    assert all(k.startswith('heatmap_embed.') for k in missing) and not unexpected
+    feats, metas = make_feats(), make_metas()
+    out_m, out_p = m(feats, hand_radar(), metas), p(feats, hand_radar(), metas)
+    assert torch.equal(out_m['query_feat'], out_p['query_feat'])   # zero last layer
+    (out_p['query_feat'] ** 2).mean().backward()
+    assert p.heatmap_embed[-1].weight.grad.abs().sum() > 0
+    # with a trained (here: set) last layer the feature moves by the heatmap value
+    with torch.no_grad():
+        p.heatmap_embed[-1].bias.fill_(1.0)
+    assert not torch.equal(m(feats, hand_radar(), metas)['query_feat'],
+                           p(feats, hand_radar(), metas)['query_feat'])
+
+
+def test_heatmap_prior_needs_a_proposal_head():
+    with pytest.raises(ValueError, match='heatmap_prior needs a proposal_head'):
+        build(heatmap_prior=True)
 
 
 # ----------------------------------------------------------------------------- head

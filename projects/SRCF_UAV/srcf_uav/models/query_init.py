@@ -35,6 +35,14 @@ and sizes are parameters, initialised to the grid and ``size_prior`` (centres ke
 the range by a sigmoid), learnt with the rest of the model: the baseline's queries then
 move to where drones are rather than staying on a grid at one height.
 
+With ``heatmap_prior`` (our addition, not in the paper) every query's feature also gets
+``heatmap_embed(h)``, ``h`` the proposal head's heatmap (the max over classes, detached) read
+bilinearly where the query's initial centre projects into the key image (0 behind the
+camera or outside the image): the 2D detector's evidence at a radar point or a uniform
+query, which the decoder's classifier would otherwise have to learn to read from the
+sampled features. ``heatmap_embed``'s last layer starts at zero, so an untrained prior
+changes nothing.
+
 State per query (query space, ``box_coding``): normalised centre (clamped to
 ``[centre_eps, 1 - centre_eps]``), ``log`` of ``size_prior = (w, l, h)``, yaw 0
 (sin 0, cos 1), velocity (0, or Doppler for radar queries). Feature: a learned embedding
@@ -48,13 +56,14 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from mmengine.structures import InstanceData
 from torch import Tensor
 
 from .box_coding import denormalize_xyz, normalize_xyz
-from .proposal_head import UAVProposalHead
+from .proposal_head import UAVProposalHead, input_shape_of
 from .ray_utils import (clip_rays_to_range, in_image, linspace_depths, meta_hw,
                         project_points, rays_from_lidar2img)
 
@@ -140,6 +149,24 @@ def _img_hw(meta: dict) -> Tuple[int, int]:
     return meta_hw(meta, ('img_shape', 'pad_shape', 'batch_input_shape'))
 
 
+def heatmap_at_points(heatmap: Tensor, xyz: Tensor, lidar2img: Tensor,
+                      input_hw: Sequence[int], eps: float = 1e-3) -> Tensor:
+    """The heatmap ``(B, K, H, W)`` (max over K) read bilinearly where the points ``xyz
+    (B, Q, 3)`` project through ``lidar2img (B, 4, 4)`` into the network input of size
+    ``input_hw`` -> ``(B, Q)``; 0 for points behind the camera (depth <= eps) or outside.
+
+    The heatmap's cell ``i`` covers input pixels ``[i s, (i + 1) s)`` (CenterNet, as
+    ``UAVProposalHead``), i.e. ``grid_sample`` with ``align_corners=False`` on
+    ``u / W_in``."""
+    uv, depth = project_points(xyz, lidar2img.to(xyz.dtype))
+    in_h, in_w = float(input_hw[0]), float(input_hw[1])
+    grid = torch.stack([uv[..., 0] / in_w, uv[..., 1] / in_h], -1) * 2 - 1   # (B, Q, 2)
+    hm = heatmap.amax(1, keepdim=True).to(xyz.dtype)                         # (B, 1, H, W)
+    val = F.grid_sample(hm, grid.unsqueeze(1), mode='bilinear', padding_mode='zeros',
+                        align_corners=False)[:, 0, 0]                        # (B, Q)
+    return torch.where(depth > eps, val, torch.zeros_like(val))
+
+
 def _parse_depths(proposal_depths) -> Tuple[Optional[Tuple[float, float]], Tensor]:
     """-> ((depth_min, depth_max) or None, depths (D,)).
 
@@ -184,6 +211,8 @@ class RadarImageQueryInit(BaseModule):
         centre_eps (float): normalised centres are clamped to ``[eps, 1 - eps]``.
         learn_uniform_boxes (bool): the uniform queries' centres and log sizes are learnt
             (SparseBEV) instead of fixed.
+        heatmap_prior (bool): add the proposal heatmap at each query's projection to its
+            feature (module docstring; needs a proposal head).
     """
 
     def __init__(self,
@@ -208,6 +237,7 @@ class RadarImageQueryInit(BaseModule):
                  uniform_grid: Optional[Sequence[int]] = None,
                  centre_eps: float = 1e-3,
                  learn_uniform_boxes: bool = False,
+                 heatmap_prior: bool = False,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         assert proposal_mode in ('3d', 'bev'), f'proposal_mode {proposal_mode!r}'
@@ -274,6 +304,23 @@ class RadarImageQueryInit(BaseModule):
         self.pos_encoder = nn.Sequential(
             nn.Linear(3, embed_dims), nn.LayerNorm(embed_dims), nn.ReLU(inplace=True),
             nn.Linear(embed_dims, embed_dims))
+        self.heatmap_embed = None
+        if heatmap_prior:
+            if self.proposal_head is None:
+                raise ValueError('RadarImageQueryInit: heatmap_prior needs a proposal_head')
+            self.heatmap_embed = nn.Sequential(
+                nn.Linear(1, embed_dims), nn.ReLU(inplace=True),
+                nn.Linear(embed_dims, embed_dims))
+            self._zero_heatmap_embed()
+
+    def _zero_heatmap_embed(self) -> None:
+        nn.init.zeros_(self.heatmap_embed[-1].weight)
+        nn.init.zeros_(self.heatmap_embed[-1].bias)
+
+    def init_weights(self) -> None:
+        super().init_weights()
+        if self.heatmap_embed is not None:   # an untrained prior adds nothing
+            self._zero_heatmap_embed()
 
     # ------------------------------------------------------------------ sources
     def _radar_queries(self, radar, metas: List[dict], B: int, device,
@@ -425,6 +472,11 @@ class RadarImageQueryInit(BaseModule):
 
         embed_idx = torch.where(source == SOURCE_FILLED, SOURCE_UNIFORM, source)
         query_feat = self.source_embed(embed_idx) + self.pos_encoder(xyz_n)
+        if self.heatmap_embed is not None and proposal is not None:
+            l2i = torch.stack([_key_lidar2img(m, device) for m in metas])
+            h = heatmap_at_points(proposal['heatmap'].detach(), xyz.detach(), l2i,
+                                  input_shape_of(metas[0]))
+            query_feat = query_feat + self.heatmap_embed(h.unsqueeze(-1).to(query_feat.dtype))
         return dict(query_bbox=query_bbox, query_feat=query_feat, query_source=source,
                     proposal=proposal)
 
