@@ -2,7 +2,7 @@
 how close it and the sources' initial queries come to the drone.
 
     python tools/query_sources.py CONFIG CHECKPOINT [CHECKPOINT ...] --data-root DIR \
-        [--split val] [--num-samples 40] [--threads 1]
+        [--split val] [--num-samples 40] [--threads 1] [--cfg-options K=V ...]
 
 Runs the head of ``RadarImageQueryInit`` models (SRCF-UAV and its ablations) on
 ``--num-samples`` samples spread evenly over ``uav_infos_<split>.pkl`` (samples without a GT
@@ -23,6 +23,7 @@ import sys
 from typing import Dict, List, Sequence
 
 import numpy as np
+from mmengine.config import DictAction
 
 NEAR_M = 1.0              # m: "on the drone" (the metric's 1 m threshold)
 INIT_NEAR_M = 2.0         # m: an initial query "near" the drone
@@ -111,6 +112,9 @@ def parse_args(argv=None):
     p.add_argument('--split', default='val', help='info file read: uav_infos_<split>.pkl')
     p.add_argument('--num-samples', type=int, default=40)
     p.add_argument('--threads', type=int, default=1)
+    p.add_argument('--cfg-options', nargs='+', action=DictAction, default={},
+                   help='override config values (as mim train / test), e.g. the model '
+                        'options a checkpoint was trained with')
     return p.parse_args(argv)
 
 
@@ -126,6 +130,7 @@ def main(argv=None) -> Dict[str, dict]:
     import srcf_uav  # noqa: F401  (registers the modules)
     torch.set_num_threads(args.threads)
     cfg = Config.fromfile(args.config)
+    cfg.merge_from_dict(args.cfg_options)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     dcfg = cfg.test_dataloader.dataset
     dcfg.data_root = args.data_root
@@ -141,7 +146,7 @@ def main(argv=None) -> Dict[str, dict]:
         items.append((ds[i], gt))
     results = {}
     for ck in args.checkpoints:
-        load_checkpoint(model, ck, map_location='cpu', logger='silent')
+        load_checkpoint(model, ck, map_location='cpu', logger='silent', strict=True)
         model.eval()
         batches = [(model.data_preprocessor(pseudo_collate([it]), False), gt)
                    for it, gt in items]

@@ -74,3 +74,11 @@ def test_model_stats_on_a_generated_model(load_tool):
     assert 0 < r['radar_valid_mean'] <= q.num_radar
     assert 0.0 <= r['top_within_1m'] <= r['top_within_2m'] <= 1.0
     assert r['any_within_1m'] >= r['top_within_1m']
+
+
+def test_cfg_options_reach_the_config(load_tool):
+    tool = load_tool('query_sources')
+    args = tool.parse_args(['CFG', 'a.pth', 'b.pth', '--data-root', 'D', '--cfg-options',
+                            'model.pts_bbox_head.query_init.heatmap_prior=True'])
+    assert args.checkpoints == ['a.pth', 'b.pth'] and args.split == 'val'
+    assert args.cfg_options == {'model.pts_bbox_head.query_init.heatmap_prior': True}
