@@ -18,8 +18,6 @@ drone are skipped and counted) and prints per checkpoint:
 The distances are between box centres (gravity centres) in metres, as the metric's.
 """
 import argparse
-import os.path as osp
-import sys
 from typing import Dict, List, Sequence
 
 import numpy as np
@@ -139,22 +137,20 @@ def main(argv=None) -> Dict[str, dict]:
     step = max(1, len(ds) // max(1, args.num_samples))
     idxs = list(range(0, len(ds), step))[:args.num_samples]
     model = MODELS.build(cfg.model)
-    items = []
+    # the data preprocessor has no learnt weights: the batches serve every checkpoint
+    batches = []
     for i in idxs:
         boxes = ds.get_ann_info(i)['gt_bboxes_3d']
         gt = boxes.gravity_center[0].numpy() if len(boxes) else None
-        items.append((ds[i], gt))
+        batches.append((model.data_preprocessor(pseudo_collate([ds[i]]), False), gt))
     results = {}
     for ck in args.checkpoints:
         load_checkpoint(model, ck, map_location='cpu', logger='silent', strict=True)
         model.eval()
-        batches = [(model.data_preprocessor(pseudo_collate([it]), False), gt)
-                   for it, gt in items]
         results[ck] = model_stats(model, batches)
         print(format_summary(ck, results[ck]))
     return results
 
 
 if __name__ == '__main__':
-    sys.path.insert(0, osp.dirname(osp.abspath(__file__)))
     main()

@@ -15,7 +15,7 @@ from mmengine.runner import TestLoop, ValLoop
 
 from mmdet3d.registry import LOOPS
 
-from .bf16_optim_wrapper import cpu_has_bf16
+from .bf16_optim_wrapper import BF16_CPU_FLAGS, cpu_has_bf16
 
 __all__ = ['UAVValLoop', 'UAVTestLoop', 'native_half_precision']
 
@@ -27,9 +27,10 @@ def native_half_precision() -> bool:
 
 def _checked_fp16(fp16: bool, loop: str) -> bool:
     if fp16 and not native_half_precision():
-        print_log(f'{loop}: fp16=True, but this CPU has no native bf16 units (avx512_bf16 / '
-                  'amx_bf16) and no GPU is present: bf16 would be emulated, many times '
-                  'slower; running fp32', logger='current', level=logging.WARNING)
+        print_log(f'{loop}: fp16=True, but this CPU has no native bf16 units '
+                  f'({" / ".join(BF16_CPU_FLAGS)}) and no GPU is present: bf16 would be '
+                  'emulated, many times slower; running fp32', logger='current',
+                  level=logging.WARNING)
         return False
     return fp16
 
