@@ -118,15 +118,15 @@ def main(argv=None):
     with torch.no_grad():
         for (data, metas), inputs in zip(samples, feeds):
             t = time.perf_counter()
-            cls, box = run_onnxruntime(args.out, inputs, session=sess)
-            ours = decode_outputs(model, cls, box, metas)[0]
+            outs = run_onnxruntime(args.out, inputs, session=sess)
+            ours = decode_outputs(model, outs, metas)[0]
             t_ort.append(time.perf_counter() - t)
             t = time.perf_counter()
             ref = model.predict(data['inputs'], data['data_samples'])[0].pred_instances_3d
             t_pt.append(time.perf_counter() - t)
             want = module(*inputs)
             raw_gap = max(raw_gap, *(float(np.abs(a - b.numpy()).max())
-                                     for a, b in zip((cls, box), want)))
+                                     for a, b in zip(outs, want)))
             checks.append(compare(ours, ref))
     same = sum(c['count_equal'] for c in checks)
     print(f'{n} samples of {args.split}: raw outputs max |onnxruntime - PyTorch| '

@@ -23,6 +23,7 @@ model = dict(
         type='BEVFormerHead',
         query_init=None,
         denoising=None,      # the base's query denoising: the BEVFormer decoder has no mask
+        test_cfg=dict(ray_refine=None),   # the base's: no proposal heatmap here
         num_frames=num_frames,
         encoder=dict(
             type='BEVFormerEncoder', pc_range=point_cloud_range, bev_h=18, bev_w=36,

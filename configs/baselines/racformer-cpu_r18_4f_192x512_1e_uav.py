@@ -57,6 +57,7 @@ model = dict(
         # RaCFormer's query denoising, 10 groups; the noise is ours (m / log size: a drone
         # is ~0.4 m, a box-relative noise would be centimetres)
         denoising=dict(num_groups=10, centre_noise=1.0, size_noise=0.2),
+        test_cfg=dict(ray_refine=None),   # the base's: no proposal heatmap here
         decoder=dict(
             _delete_=True, type='RaCFormerDecoder', num_layers=num_layers,
             ray_radius=ray_radius, pc_range=point_cloud_range, share_weights=True,

@@ -12,7 +12,9 @@ model = dict(
     pts_bbox_head=dict(
         query_init=dict(num_uniform=90, num_radar=0, num_proposal=0, proposal_head=None,
                         learn_uniform_boxes=True),
-        decoder=dict(layer_cfg=dict(radar_attn=None, fusion=None))))
+        decoder=dict(layer_cfg=dict(radar_attn=None, fusion=None)),
+        # no proposal heatmap to refine with (SRCF-UAV-cpu's ray_refine)
+        test_cfg=dict(ray_refine=None)))
 
 _table_row = dict(method='SparseBEV-cpu', modality='Img', backbone='R-18')
 val_evaluator = dict(table_row=_table_row)

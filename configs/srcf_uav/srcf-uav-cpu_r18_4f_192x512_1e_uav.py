@@ -76,7 +76,12 @@ model = dict(
         denoising=dict(num_groups=10, centre_noise=1.0, size_noise=0.2),
         # CenterPoint's circle NMS in BEV (2 m, the metric's middle threshold): after one
         # CPU epoch several near-equal boxes sit on each drone (1.47 -> 25.41 % above)
-        test_cfg=dict(max_num=100, score_threshold=0.05, circle_nms_radius=2.0)))
+        # our addition, test time only (HeatmapRayRefiner): each box takes its bearing
+        # from the proposal heatmap's peak within WINDOW cells of its projection (the
+        # camera's angle), keeping its distance from the camera (the radar's range);
+        # after 1 epoch the error across the line of sight was twice the error along it
+        test_cfg=dict(max_num=100, score_threshold=0.05, circle_nms_radius=2.0,
+                      ray_refine=dict(window=2, score_thr=0.05))))
 
 # 192x512: ratio 1 = the source width (1920) fitted to 512 px (-> 512x288), 192 rows kept.
 img_size = (192, 512)

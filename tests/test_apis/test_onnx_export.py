@@ -9,7 +9,8 @@ import torch
 sys.path.insert(0, osp.join(osp.dirname(__file__), '..', 'test_models'))
 from _detector_factory import build_model, make_batch, small_model_cfg  # noqa: E402
 
-from srcf_uav.apis.onnx_export import (INPUT_NAMES, SRCFUAVExportModule,  # noqa: E402
+from srcf_uav.apis.onnx_export import (INPUT_NAMES, OUTPUT_NAMES,  # noqa: E402
+                                       PROPOSAL_OUTPUT_NAMES, SRCFUAVExportModule,
                                        decode_outputs, export_inputs, export_onnx,
                                        run_onnxruntime)
 
@@ -49,6 +50,10 @@ def test_graph_takes_every_input_and_matches_pytorch(exported):
     model, module, path = exported
     graph = onnx.load(path).graph
     assert [i.name for i in graph.input] == list(INPUT_NAMES)   # none folded into constants
+    # the host-side ray refiner (the CPU config's test_cfg.ray_refine) needs the heatmap
+    refine = model.pts_bbox_head.ray_refiner is not None
+    assert [o.name for o in graph.output] == list(
+        OUTPUT_NAMES + (PROPOSAL_OUTPUT_NAMES if refine else ()))
     inputs, _, metas = _sample(model, seed=0, num_radar=8)
     args, _ = export_inputs(inputs, metas[0], MAX_RADAR, RADAR_CHANNELS)
     with torch.no_grad():
@@ -69,10 +74,10 @@ def test_onnxruntime_detections_equal_predict(exported, seed, num_radar):
         s.set_metainfo(dict(lidar2img=list(moved.numpy().astype(np.float64))))
     metas = model._build_metas(samples, inputs['imgs'])
     args, _ = export_inputs(inputs, metas[0], MAX_RADAR, RADAR_CHANNELS)
-    cls, box = run_onnxruntime(path, args)
+    outs = run_onnxruntime(path, args)
     with torch.no_grad():
         ref = model.predict(inputs, samples)[0].pred_instances_3d
-    _assert_same_detections(decode_outputs(model, cls, box, metas)[0], ref)
+    _assert_same_detections(decode_outputs(model, outs, metas)[0], ref)
 
 
 def test_too_many_radar_points_is_a_clear_error(exported):

@@ -384,3 +384,29 @@ def test_backbone_checkpoint_is_loaded(tmp_path):
     model.init_weights()
     for name, p in model.img_backbone.named_parameters():
         assert torch.all(p == 0.125), name
+
+
+def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
+    """SRCF-UAV-cpu refines at test time (HeatmapRayRefiner, window 2); the baselines
+    without a proposal heatmap switch it off; `--cfg-options` changes or drops it."""
+    from mmdet3d.registry import MODELS
+    from mmengine.config import DictAction
+    import argparse
+    cpu = osp.join(ROOT, 'configs', 'srcf_uav', 'srcf-uav-cpu_r18_4f_192x512_1e_uav.py')
+    for path in CONFIGS:
+        cfg = Config.fromfile(path)
+        head = cfg.model.pts_bbox_head
+        refine = (head.get('test_cfg') or {}).get('ray_refine')
+        if osp.basename(path).startswith('srcf-uav-cpu'):
+            assert refine == dict(window=2, score_thr=0.05), path
+        else:
+            assert refine is None, path
+    parser = argparse.ArgumentParser()
+    parser.add_argument('--cfg-options', nargs='+', action=DictAction)
+    for opt, want in (('model.pts_bbox_head.test_cfg.ray_refine.window=3', 3),
+                      ('model.pts_bbox_head.test_cfg.ray_refine=None', None)):
+        cfg = Config.fromfile(cpu)
+        cfg.merge_from_dict(parser.parse_args(['--cfg-options', opt]).cfg_options)
+        cfg.model.pop('data_preprocessor', None)
+        refiner = MODELS.build(cfg.model).pts_bbox_head.ray_refiner
+        assert (None if refiner is None else refiner.window) == want, opt

@@ -12,6 +12,8 @@ tensors only (batch 1)::
     radar_points  (1, N, D)        padded to a fixed N (the export's), D = radar_in_channels
     num_radar     (1,) int64       how many rows of radar_points are real (<= N)
     -> cls_scores (1, Q, num_classes), bbox_preds (1, Q, 10): the last decoder layer
+       (+ proposal_heatmap (1, K, H', W'), proposal_offset (1, 2, H', W') when the head's
+       ``test_cfg.ray_refine`` needs them on the host: ``output_names``)
 
 V, H, W, N are fixed by the example input; the static metainfo (image shape, cameras
 per frame) is fixed at construction. Radar rows past ``num_radar`` are masked as the
@@ -29,6 +31,7 @@ from torch import Tensor, nn
 
 INPUT_NAMES = ('imgs', 'lidar2img', 'time_diff', 'radar_origin', 'radar_points', 'num_radar')
 OUTPUT_NAMES = ('cls_scores', 'bbox_preds')
+PROPOSAL_OUTPUT_NAMES = ('proposal_heatmap', 'proposal_offset')   # for HeatmapRayRefiner
 # the metainfo that stays fixed in the graph (shapes and camera layout)
 STATIC_META_KEYS = ('img_shape', 'pad_shape', 'batch_input_shape', 'num_views', 'num_frames',
                     'num_cams')
@@ -47,6 +50,12 @@ class SRCFUAVExportModule(nn.Module):
         super().__init__()
         self.model = model
         self.static_meta = {k: static_meta[k] for k in STATIC_META_KEYS if k in static_meta}
+        self.with_proposal = getattr(model.pts_bbox_head, 'ray_refiner', None) is not None
+
+    @property
+    def output_names(self) -> Tuple[str, ...]:
+        """The graph's outputs: ``OUTPUT_NAMES`` (+ ``PROPOSAL_OUTPUT_NAMES``)."""
+        return OUTPUT_NAMES + (PROPOSAL_OUTPUT_NAMES if self.with_proposal else ())
 
     def metas(self, lidar2img: Tensor, time_diff: Tensor, radar_origin: Tensor) -> List[dict]:
         return [dict(self.static_meta, lidar2img=lidar2img[0], time_diff=time_diff[0],
@@ -67,13 +76,17 @@ class SRCFUAVExportModule(nn.Module):
 
     def forward(self, imgs: Tensor, lidar2img: Tensor, time_diff: Tensor,
                 radar_origin: Tensor, radar_points: Tensor, num_radar: Tensor
-                ) -> Tuple[Tensor, Tensor]:
+                ) -> Tuple[Tensor, ...]:
         model = self.model
         metas = self.metas(lidar2img, time_diff, radar_origin)
         num_cams = int(self.static_meta.get('num_cams') or model.num_cams)
         feats = model.extract_img_feat(imgs, num_cams, use_cache=False)
         out = model.pts_bbox_head(feats, self.radar(radar_points, num_radar), metas)
-        return out['cls_scores'][-1], out['bbox_preds'][-1]
+        outputs = (out['cls_scores'][-1], out['bbox_preds'][-1])
+        if self.with_proposal:
+            proposal = out['init']['proposal']
+            outputs += (proposal['heatmap'], proposal['offset'])
+        return outputs
 
 
 def export_inputs(batch_inputs: dict, meta: dict, max_radar: int,
@@ -113,22 +126,27 @@ def export_onnx(module: SRCFUAVExportModule, inputs: Sequence[Tensor], path: str
     module.eval()
     with torch.no_grad():
         torch.onnx.export(module, tuple(inputs), path, dynamo=False, opset_version=opset,
-                          input_names=list(INPUT_NAMES), output_names=list(OUTPUT_NAMES))
+                          input_names=list(INPUT_NAMES),
+                          output_names=list(module.output_names))
     return path
 
 
 def run_onnxruntime(path: str, inputs: Sequence[Tensor],
-                    session: Optional[object] = None) -> Tuple[np.ndarray, np.ndarray]:
-    """``cls_scores, bbox_preds`` from onnxruntime (CPU) for the export's inputs."""
+                    session: Optional[object] = None) -> Tuple[np.ndarray, ...]:
+    """The graph's outputs (``SRCFUAVExportModule.output_names``, in that order) from
+    onnxruntime (CPU) for the export's inputs."""
     import onnxruntime as ort
     sess = session or ort.InferenceSession(path, providers=['CPUExecutionProvider'])
     feed = {name: t.detach().cpu().numpy() for name, t in zip(INPUT_NAMES, inputs)}
-    return tuple(sess.run(list(OUTPUT_NAMES), feed))
+    return tuple(sess.run([o.name for o in sess.get_outputs()], feed))
 
 
-def decode_outputs(model: nn.Module, cls_scores, bbox_preds, metas: List[dict]
+def decode_outputs(model: nn.Module, outputs: Sequence, metas: List[dict]
                    ) -> List[InstanceData]:
-    """The detector's detections from the graph's outputs (``predict_by_feat``)."""
-    cls_scores, bbox_preds = (torch.as_tensor(np.asarray(x)) for x in (cls_scores, bbox_preds))
-    out = dict(cls_scores=[cls_scores], bbox_preds=[bbox_preds])
+    """The detector's detections from the graph's ``outputs`` (``cls_scores, bbox_preds``
+    and, with a ray refiner, the proposal heatmap and offsets) by ``predict_by_feat``."""
+    tensors = [torch.as_tensor(np.asarray(x)) for x in outputs]
+    out = dict(cls_scores=[tensors[0]], bbox_preds=[tensors[1]])
+    if len(tensors) == len(OUTPUT_NAMES) + len(PROPOSAL_OUTPUT_NAMES):
+        out['init'] = dict(proposal=dict(zip(('heatmap', 'offset'), tensors[2:])))
     return model.pts_bbox_head.predict_by_feat(out, metas)

@@ -8,6 +8,7 @@ from .bevformer_head import BEVFormerHead
 from .centerfusion_head import CenterFusionHead
 from .dva_fusion import DVAFusion
 from .frustum_association import FrustumRadarAssociation
+from .heatmap_ray_refiner import HeatmapRayRefiner
 from .hungarian_assigner import UAVHungarianAssigner3D
 from .instance_level_fusion import InstanceLevelFusion
 from .lss_view_transform import LSSViewTransform
@@ -24,6 +25,7 @@ from .radar_conv_gru import RadarConvGRU
 from .radar_encoder import RadarFeatures, RadarMLPEncoder
 from .radar_fusion_baselines import RadarCrossAttentionFusion, RARFusion
 from .radar_guided_bev_attention import RadarGuidedBEVAttention
+from .radar_objectness import RadarObjectness
 from .radar_pillar_bev import RadarBEVFeatures, RadarPillarBEVEncoder
 from .radar_points_encoder import RadarPointsEncoder
 from .radar_self_attention import RadarSelfAttention
@@ -51,5 +53,6 @@ __all__ = [
     'BEVFormerDecoder', 'BEVFormerEncoder', 'BEVFormerEncoderLayer', 'BEVFormerHead',
     'SpatialCrossAttention', 'TemporalSelfAttention',
     'InstanceLevelFusion', 'RadarCameraGating', 'RadarGuidedBEVAttention',
-    'RCMFusionEncoder', 'RCMFusionEncoderLayer', 'RCMFusionHead',
+    'RCMFusionEncoder', 'RCMFusionEncoderLayer', 'RCMFusionHead', 'RadarObjectness',
+    'HeatmapRayRefiner',
 ]

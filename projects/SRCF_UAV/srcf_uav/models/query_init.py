@@ -13,9 +13,11 @@ A fixed number of queries ``Q = num_uniform + num_radar + num_proposal``, in tha
   component is ``v_r``). ``radar_rank``: ``'conf'`` (the rcs, dBsm: large static
   structures first), or ``'snr'`` (rcs - 40 log10 range + a constant, the radar
   equation's echo strength: what the radar's own CFAR ranks by, no preference for big
-  objects far away). With a Doppler radar's ``v_max`` the measured ``v_r`` is already
-  wrapped into ``[-v_max, v_max)``, so ``radar_velocity_range`` past ``v_max`` filters
-  nothing: a mover filter is ``(threshold, v_max)``.
+  objects far away), or ``'learned'`` (the logits of a ``RadarObjectness`` head on the
+  encoded points, ``radar_objectness``: a drone score learnt from the GT, our
+  addition). With a Doppler radar's ``v_max`` the measured ``v_r`` is already wrapped
+  into ``[-v_max, v_max)``, so ``radar_velocity_range`` past ``v_max`` filters nothing:
+  a mover filter is ``(threshold, v_max)``.
 * **proposal** (``num_proposal = num_proposals x num_depths``): the top ``num_proposals``
   peaks of the proposal head on the key frame, each a ray through ``K^-1``, the
   camera-to-world ``R`` and the camera centre (eqs. 1-4, from the key image's
@@ -34,6 +36,12 @@ With ``learn_uniform_boxes`` (SparseBEV's learned query boxes) the uniform block
 and sizes are parameters, initialised to the grid and ``size_prior`` (centres kept inside
 the range by a sigmoid), learnt with the rest of the model: the baseline's queries then
 move to where drones are rather than staying on a grid at one height.
+
+With ``radar_objectness`` (our addition, not in the paper) the module also scores every
+encoded radar point (``RadarObjectness``, trained by :meth:`RadarImageQueryInit.loss` on
+the GT centres), and each valid radar query's feature gets ``objectness_embed(s)``, ``s``
+the sigmoid of its point's score (detached; last layer zero at start): the decoder's
+classifier starts from a point-level drone score learnt on every radar point.
 
 With ``heatmap_prior`` (our addition, not in the paper) every query's feature also gets
 ``heatmap_embed(h)``, ``h`` the proposal head's heatmap (the max over classes, detached) read
@@ -68,7 +76,7 @@ from .ray_utils import (clip_rays_to_range, in_image, linspace_depths, meta_hw,
                         project_points, rays_from_lidar2img)
 
 SOURCE_UNIFORM, SOURCE_RADAR, SOURCE_PROPOSAL, SOURCE_FILLED = 0, 1, 2, 3
-RADAR_RANKS = ('conf', 'snr')
+RADAR_RANKS = ('conf', 'snr', 'learned')
 # radar equation: echo power ~ rcs / R^4, i.e. SNR (dB) = rcs (dBsm) - 40 log10 R + const
 RADAR_RANGE_EXPONENT_DB = 40.0
 MIN_RANGE_M = 1e-3            # range floor of the SNR ranking's log
@@ -204,7 +212,7 @@ class RadarImageQueryInit(BaseModule):
         proposal_level (int): FPN level of a wrapped bare head.
         proposal_score_thr (float): proposals scoring below are filled.
         radar_min_conf (float | None): radar points with ``conf`` below are dropped.
-        radar_rank (str): ``'conf'`` or ``'snr'`` (see the module docstring).
+        radar_rank (str): ``'conf'``, ``'snr'`` or ``'learned'`` (module docstring).
         fov_margin (float): pixels a radar point may lie outside the key image.
         clip_rays_to_range (bool): sample depths in the part of the ray inside pc_range.
         uniform_grid (tuple | None): ``(nx, ny)`` of the uniform grid (default: automatic).
@@ -213,6 +221,9 @@ class RadarImageQueryInit(BaseModule):
             (SparseBEV) instead of fixed.
         heatmap_prior (bool): add the proposal heatmap at each query's projection to its
             feature (module docstring; needs a proposal head).
+        radar_objectness (dict | None): ``RadarObjectness`` config (``embed_dims`` filled
+            from this module's): score the radar points, feed the score to the radar
+            queries and, with ``radar_rank='learned'``, rank them by it.
     """
 
     def __init__(self,
@@ -238,6 +249,7 @@ class RadarImageQueryInit(BaseModule):
                  centre_eps: float = 1e-3,
                  learn_uniform_boxes: bool = False,
                  heatmap_prior: bool = False,
+                 radar_objectness: Optional[dict] = None,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         assert proposal_mode in ('3d', 'bev'), f'proposal_mode {proposal_mode!r}'
@@ -311,31 +323,49 @@ class RadarImageQueryInit(BaseModule):
             self.heatmap_embed = nn.Sequential(
                 nn.Linear(1, embed_dims), nn.ReLU(inplace=True),
                 nn.Linear(embed_dims, embed_dims))
-            self._zero_heatmap_embed()
+            self._zero_last(self.heatmap_embed)
+        self.radar_objectness = self.objectness_embed = None
+        if radar_objectness is not None:
+            cfg = dict(radar_objectness)
+            cfg.setdefault('type', 'RadarObjectness')
+            cfg.setdefault('embed_dims', embed_dims)
+            self.radar_objectness = MODELS.build(cfg)
+            self.objectness_embed = nn.Sequential(
+                nn.Linear(1, embed_dims), nn.ReLU(inplace=True),
+                nn.Linear(embed_dims, embed_dims))
+            self._zero_last(self.objectness_embed)
+        if radar_rank == 'learned' and self.radar_objectness is None:
+            raise ValueError("RadarImageQueryInit: radar_rank='learned' needs "
+                             'radar_objectness')
 
-    def _zero_heatmap_embed(self) -> None:
-        nn.init.zeros_(self.heatmap_embed[-1].weight)
-        nn.init.zeros_(self.heatmap_embed[-1].bias)
+    @staticmethod
+    def _zero_last(mlp: nn.Sequential) -> None:
+        nn.init.zeros_(mlp[-1].weight)
+        nn.init.zeros_(mlp[-1].bias)
 
     def init_weights(self) -> None:
         super().init_weights()
-        if self.heatmap_embed is not None:   # an untrained prior adds nothing
-            self._zero_heatmap_embed()
+        for embed in (self.heatmap_embed, self.objectness_embed):
+            if embed is not None:   # an untrained prior adds nothing
+                self._zero_last(embed)
 
     # ------------------------------------------------------------------ sources
-    def _radar_queries(self, radar, metas: List[dict], B: int, device,
-                       dtype) -> Tuple[Tensor, Tensor, Tensor]:
-        """-> xyz (B, R, 3), vel (B, R, 2), valid (B, R)."""
+    def _radar_queries(self, radar, metas: List[dict], B: int, device, dtype,
+                       logits: Optional[Tensor] = None
+                       ) -> Tuple[Tensor, Tensor, Tensor, Tensor]:
+        """-> xyz (B, R, 3), vel (B, R, 2), valid (B, R), the selected points' objectness
+        logits (B, R) (0 where there is none; ``logits (B, N)`` from ``radar_objectness``)."""
         R = self.num_radar
         xyz_out = self.radar_fill_xyz.to(device, dtype).unsqueeze(0).repeat(B, 1, 1)
         vel_out = xyz_out.new_zeros(B, R, 2)
         valid_out = torch.zeros(B, R, dtype=torch.bool, device=device)
+        logit_out = xyz_out.new_zeros(B, R)
         if radar is None or _field(radar, 'xyz') is None:
-            return xyz_out, vel_out, valid_out
+            return xyz_out, vel_out, valid_out, logit_out
         xyz = _field(radar, 'xyz').to(device, dtype)
         N = xyz.shape[1]
         if N == 0:
-            return xyz_out, vel_out, valid_out
+            return xyz_out, vel_out, valid_out, logit_out
         vr = _field(radar, 'vr').to(device, dtype)
         conf = _field(radar, 'conf')
         conf = torch.zeros_like(vr) if conf is None else conf.to(device, dtype)
@@ -361,6 +391,8 @@ class RadarImageQueryInit(BaseModule):
         if self.radar_rank == 'snr':
             rng = (xyz - origin).norm(dim=-1)
             rank = conf - RADAR_RANGE_EXPONENT_DB * rng.clamp(min=MIN_RANGE_M).log10()
+        elif self.radar_rank == 'learned':
+            rank = logits.detach().to(dtype)
         score = torch.where(valid, rank, torch.full_like(rank, -float('inf')))
         k = min(R, N)
         top, idx = score.topk(k, dim=1)
@@ -373,7 +405,10 @@ class RadarImageQueryInit(BaseModule):
         xyz_out[:, :k] = torch.where(sel_valid.unsqueeze(-1), sel_xyz, xyz_out[:, :k])
         vel_out[:, :k] = torch.where(sel_valid.unsqueeze(-1), sel_vel, vel_out[:, :k])
         valid_out[:, :k] = sel_valid
-        return xyz_out, vel_out, valid_out
+        if logits is not None:
+            sel_logit = torch.gather(logits.to(dtype), 1, idx)
+            logit_out[:, :k] = torch.where(sel_valid, sel_logit, logit_out[:, :k])
+        return xyz_out, vel_out, valid_out, logit_out
 
     def _proposal_queries(self, proposals: Dict[str, Tensor], metas: List[dict], B: int,
                           device, dtype) -> Tuple[Tensor, Tensor]:
@@ -426,12 +461,18 @@ class RadarImageQueryInit(BaseModule):
         Returns:
             dict(query_bbox (B, Q, 10), query_feat (B, Q, C), query_source (B, Q) long
             (0 uniform, 1 radar, 2 proposal, 3 filled), proposal (head outputs + decoded
-            ``centers``/``scores``/``valid``, or None)).
+            ``centers``/``scores``/``valid``, or None), radar_objectness (``logits (B, N)``,
+            ``xyz``, ``mask`` of the points, or None)).
         """
         ref = key_feats[0] if isinstance(key_feats, (list, tuple)) else key_feats
         B, device, dtype = ref.shape[0], ref.device, ref.dtype
         metas = metas if metas is not None else [{} for _ in range(B)]
         xyz_parts, vel_parts, src_parts = [], [], []
+        objectness = None
+        if self.radar_objectness is not None and radar is not None \
+                and _field(radar, 'feats') is not None:
+            objectness = dict(logits=self.radar_objectness(_field(radar, 'feats')),
+                              xyz=_field(radar, 'xyz'), mask=_field(radar, 'mask'))
 
         if self.num_uniform:
             uniform = self.uniform_xyz if self.uniform_box is None else denormalize_xyz(
@@ -441,7 +482,9 @@ class RadarImageQueryInit(BaseModule):
             src_parts.append(torch.full((B, self.num_uniform), SOURCE_UNIFORM,
                                         dtype=torch.long, device=device))
         if self.num_radar:
-            xyz, vel, valid = self._radar_queries(radar, metas, B, device, dtype)
+            xyz, vel, valid, radar_logit = self._radar_queries(
+                radar, metas, B, device, dtype,
+                None if objectness is None else objectness['logits'])
             xyz_parts.append(xyz)
             vel_parts.append(vel)
             src_parts.append(torch.where(valid, SOURCE_RADAR, SOURCE_FILLED))
@@ -477,8 +520,15 @@ class RadarImageQueryInit(BaseModule):
             h = heatmap_at_points(proposal['heatmap'].detach(), xyz.detach(), l2i,
                                   input_shape_of(metas[0]))
             query_feat = query_feat + self.heatmap_embed(h.unsqueeze(-1).to(query_feat.dtype))
+        if objectness is not None and self.num_radar:
+            # the radar block's feature + the embedded score of its point (valid ones)
+            lo, hi = self.num_uniform, self.num_uniform + self.num_radar
+            s = radar_logit.detach().sigmoid().unsqueeze(-1).to(query_feat.dtype)
+            add = self.objectness_embed(s) * (source[:, lo:hi] == SOURCE_RADAR).unsqueeze(-1)
+            query_feat = torch.cat([query_feat[:, :lo], query_feat[:, lo:hi] + add,
+                                    query_feat[:, hi:]], 1)
         return dict(query_bbox=query_bbox, query_feat=query_feat, query_source=source,
-                    proposal=proposal)
+                    proposal=proposal, radar_objectness=objectness)
 
     # ------------------------------------------------------------------ loss
     def loss(self, proposal_out: Optional[Dict[str, Tensor]],
@@ -487,3 +537,12 @@ class RadarImageQueryInit(BaseModule):
         if self.proposal_head is None or proposal_out is None:
             return {}
         return self.proposal_head.loss(proposal_out, batch_gt_instances_2d, metas)
+
+    def objectness_loss(self, objectness: Optional[Dict[str, Tensor]],
+                        gt_centres: List[Tensor]) -> Dict[str, Tensor]:
+        """``RadarObjectness``'s loss on the forward's ``radar_objectness`` output and the
+        per-sample ``(G, 3)`` GT gravity centres (empty without the module / output)."""
+        if self.radar_objectness is None or objectness is None:
+            return {}
+        return self.radar_objectness.loss(objectness['logits'], objectness['xyz'],
+                                          objectness['mask'], gt_centres)

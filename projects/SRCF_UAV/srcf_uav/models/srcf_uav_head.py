@@ -4,11 +4,13 @@ forward: ``query_init(key feats, radar, metas)`` -> initial queries; ``decoder(.
 per-layer ``cls_scores [(B, Q, C)]`` and ``bbox_preds [(B, Q, 10)]`` (query space).
 loss: Hungarian matching per layer and sample, sigmoid focal classification loss and a
 weighted L1 box loss on every layer (``d{i}.loss_*`` for the auxiliary layers,
-``loss_cls`` / ``loss_bbox`` for the last), plus the proposal network's loss; with
-``denoising`` (``QueryDenoising``, training only) noisy GT queries ride in front of the
-matching queries, hidden from them, each trained on its own GT with the same focal + L1
+``loss_cls`` / ``loss_bbox`` for the last), plus the proposal network's loss and, when
+configured, ``RadarObjectness``'s (``loss_radar_obj``); with ``denoising``
+(``QueryDenoising``, training only) noisy GT queries ride in front of the matching
+queries, hidden from them, each trained on its own GT with the same focal + L1
 losses on every layer (``dn{i}.loss_cls`` / ``dn{i}.loss_bbox``).
-predict: the last layer through ``NMSFreeBBoxCoder``.
+predict: the last layer through ``NMSFreeBBoxCoder``; with ``test_cfg.ray_refine`` the
+boxes then take their bearing from the proposal heatmap (``HeatmapRayRefiner``).
 
 Regression space of the L1 loss and the matching cost: the query space of
 ``box_coding`` (``docs/model_design.md``) with, by default (``metric_centre=True``), the
@@ -27,8 +29,10 @@ from mmengine.structures import InstanceData
 from torch import Tensor
 
 from mmdet3d.registry import MODELS, TASK_UTILS
+from mmdet3d.structures import LiDARInstance3DBoxes
 
 from .box_coding import QUERY_DIM, lidar_to_query
+from .proposal_head import input_shape_of
 from .srcf_uav_decoder import decoder_geometry
 
 
@@ -60,7 +64,8 @@ class SRCFUAVHead(BaseModule):
             queries, as DETA does): k x the positives for a model trained for minutes, at
             the price of duplicates that the coder's ``circle_nms_radius`` removes.
         test_cfg (dict): ``max_num``, ``score_threshold``, ``post_center_range``,
-            ``circle_nms_radius`` (the coder's).
+            ``circle_nms_radius`` (the coder's); ``ray_refine`` (``HeatmapRayRefiner``
+            config, needs the query initialisation's proposal head; None = off).
         denoising (dict or None): ``QueryDenoising`` config (``num_groups``,
             ``centre_noise``, ``size_noise``; ``type`` / ``num_classes`` / ``pc_range`` /
             ``embed_dims`` filled from the head and ``query_init``); None = off.
@@ -123,6 +128,13 @@ class SRCFUAVHead(BaseModule):
             if key in self.test_cfg:
                 coder[key] = self.test_cfg[key]
         self.bbox_coder = TASK_UTILS.build(coder)
+        self.ray_refiner = None
+        if self.test_cfg.get('ray_refine'):
+            if getattr(self.query_init, 'proposal_head', None) is None:
+                raise ValueError(f'{type(self).__name__}: test_cfg.ray_refine needs the '
+                                 'query initialisation\'s proposal head')
+            self.ray_refiner = TASK_UTILS.build(
+                dict(dict(type='HeatmapRayRefiner'), **self.test_cfg['ray_refine']))
         self.denoising = None
         if denoising:
             if not self.supports_denoising:
@@ -267,8 +279,8 @@ class SRCFUAVHead(BaseModule):
         if self.denoising is not None and self.training:
             dn = self.denoising(batch_gt_instances_3d, mlvl_feats[0].device)
         # a head without denoising (supports_denoising=False) has no ``dn`` argument
-        out = self(mlvl_feats, radar, metas) if dn is None else self(mlvl_feats, radar,
-                                                                      metas, dn=dn)
+        out = self(mlvl_feats, radar, metas) if dn is None else \
+            self(mlvl_feats, radar, metas, dn=dn)
         return self.loss_by_feat(out, metas, batch_gt_instances_3d, batch_gt_instances)
 
     def loss_by_feat(self, out: dict, metas: List[dict],
@@ -316,6 +328,10 @@ class SRCFUAVHead(BaseModule):
             gts_2d = [self._valid_2d(g, device) for g in batch_gt_instances]
             for k, v in self.query_init.loss(proposal, gts_2d, metas).items():
                 losses[k if k.startswith('proposal') else f'proposal.{k}'] = v
+        objectness = out.get('init', {}).get('radar_objectness')
+        if objectness is not None:
+            centres = [self._gt_centres(gt, device) for gt in batch_gt_instances_3d]
+            losses.update(self.query_init.objectness_loss(objectness, centres))
         if out.get('dn') is not None:
             losses.update(self.dn_loss(out))
         self._check_finite(losses, metas)
@@ -331,6 +347,26 @@ class SRCFUAVHead(BaseModule):
             values = {k: float(losses[k].detach().float().sum()) for k in bad}
             raise FloatingPointError(f'non-finite loss {values} in the batch of samples '
                                      f'{samples}')
+
+    def _refine(self, bboxes, heatmap: Tensor, offset: Tensor, meta: dict):
+        """``bboxes`` moved by ``HeatmapRayRefiner`` (gravity centres, key image)."""
+        if len(bboxes) == 0:
+            return bboxes
+        old = bboxes.gravity_center
+        l2i = torch.as_tensor(meta['lidar2img']).reshape(-1, 4, 4)[0]
+        new, _ = self.ray_refiner(old, heatmap.float(), offset.float(), l2i,
+                                  input_shape_of(meta))
+        t = bboxes.tensor.clone()
+        t[:, :3] = t[:, :3] + (new - old).to(t.dtype)
+        return type(bboxes)(t, box_dim=bboxes.box_dim)
+
+    @staticmethod
+    def _gt_centres(gt: InstanceData, device) -> Tensor:
+        """(G, 3) gravity centres of a sample's GT boxes (mmdet3d's box structure)."""
+        boxes = gt.bboxes_3d
+        if not hasattr(boxes, 'gravity_center'):
+            boxes = LiDARInstance3DBoxes(torch.as_tensor(boxes, dtype=torch.float32))
+        return boxes.gravity_center.to(device=device, dtype=torch.float32)
 
     @staticmethod
     def _valid_2d(gt: InstanceData, device) -> InstanceData:
@@ -352,11 +388,20 @@ class SRCFUAVHead(BaseModule):
 
     def predict_by_feat(self, out: dict, metas: List[dict]) -> List[InstanceData]:
         decoded = self.bbox_coder.decode(out['cls_scores'][-1], out['bbox_preds'][-1])
+        proposal = None
+        if self.ray_refiner is not None:
+            proposal = (out.get('init') or {}).get('proposal')
+            if proposal is None:
+                raise ValueError('test_cfg.ray_refine: the outputs hold no proposal heatmap '
+                                 "(out['init']['proposal'])")
         results = []
-        for dec, meta in zip(decoded, metas):
+        for b, (dec, meta) in enumerate(zip(decoded, metas)):
             res = InstanceData()
             box_type = meta.get('box_type_3d')
             bboxes = dec['bboxes']
+            if proposal is not None:
+                bboxes = self._refine(bboxes, proposal['heatmap'][b], proposal['offset'][b],
+                                      meta)
             if box_type is not None and not isinstance(bboxes, box_type):
                 bboxes = box_type(bboxes.tensor, box_dim=bboxes.box_dim)
             res.bboxes_3d = bboxes
