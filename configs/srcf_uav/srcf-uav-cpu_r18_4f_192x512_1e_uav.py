@@ -16,11 +16,17 @@
 # `tools/run_tables.py --split val`, seed 0, the whole-frame test):
 #   the recipe above                                                25.15 %
 #   + query denoising, 10 groups (as SparseBEV / RaCFormer)          30.56 %
+#   + test-time ray refinement (HeatmapRayRefiner, window 2), the
+#     same checkpoint (seed 1: 44.52 -> 48.31; window 1 / 3: 34.18 /
+#     34.22, score_thr 0.2: 33.89)                                    35.38 %
+#   test split, seeds 0-2, the same checkpoints: 35.13 +- 5.14 -> 40.45 +- 5.33 % mAP
+#   (+5.31 +- 0.32 paired), ATE 0.74 -> 0.52 m, AHE 0.42 -> 0.33 m
 # (one seed each; tools/run_tables.py gives the spread.) Then, not kept (val, seeds 0 / 1):
 #   lr 1e-3 (kept) / 2e-3 / 3e-3: 30.56, 44.52 / 45.37, 31.70 / 34.51 % mAP, i.e. five runs
 #   of nearly one recipe span 30.6-45.4 % (std 7.1): no lr effect can be told from that
 #   EMA of the weights (mmengine EMAHook, momentum 0.02 from iteration 100), the same
 #   run's raw weights against its EMA: 30.56 -> 30.93 (lr 1e-3), 45.37 -> 44.86 (2e-3)
+#   RadarImageQueryInit(radar_objectness=..., radar_rank='learned'): 28.63 / 28.49
 _base_ = ['./srcf-uav-tiny_r50_4f_320x832_36e_uav.py']
 
 embed_dims = 128
