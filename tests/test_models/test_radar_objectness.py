@@ -87,6 +87,8 @@ def test_learned_rank_selects_by_objectness():
     assert by_obj['radar_objectness']['logits'].shape == radar.mask.shape
     with pytest.raises(ValueError, match="radar_rank='learned' needs radar_objectness"):
         build(num_uniform=4, num_radar=1, radar_rank='learned')
+    with pytest.raises(ValueError, match='needs the radar features'):
+        learned(feats, hand_radar(), metas)                 # points without features
 
 
 def test_objectness_embed_starts_neutral_and_reaches_radar_queries_only():

@@ -53,6 +53,7 @@ def test_image_only():
     qi.num_uniform, qi.num_radar, qi.num_proposal, qi.proposal_head = 40, 0, 0, None
     cfg.pts_bbox_head.decoder.layer_cfg.radar_attn = None
     cfg.pts_bbox_head.decoder.layer_cfg.fusion = None
+    cfg.pts_bbox_head.test_cfg.ray_refine = None     # no proposal heatmap to refine with
     model = build_model(cfg)
     inputs, samples = make_batch(seed=2)
     model.train()

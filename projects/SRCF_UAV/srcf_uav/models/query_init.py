@@ -38,10 +38,11 @@ the range by a sigmoid), learnt with the rest of the model: the baseline's queri
 move to where drones are rather than staying on a grid at one height.
 
 With ``radar_objectness`` (our addition, not in the paper) the module also scores every
-encoded radar point (``RadarObjectness``, trained by :meth:`RadarImageQueryInit.loss` on
-the GT centres), and each valid radar query's feature gets ``objectness_embed(s)``, ``s``
-the sigmoid of its point's score (detached; last layer zero at start): the decoder's
-classifier starts from a point-level drone score learnt on every radar point.
+encoded radar point (``RadarObjectness``, trained by
+:meth:`RadarImageQueryInit.objectness_loss` on the GT centres), and each valid radar
+query's feature gets ``objectness_embed(s)``, ``s`` the sigmoid of its point's score
+(detached; last layer zero at start): the decoder's classifier starts from a point-level
+drone score learnt on every radar point.
 
 With ``heatmap_prior`` (our addition, not in the paper) every query's feature also gets
 ``heatmap_embed(h)``, ``h`` the proposal head's heatmap (the max over classes, detached) read
@@ -392,6 +393,9 @@ class RadarImageQueryInit(BaseModule):
             rng = (xyz - origin).norm(dim=-1)
             rank = conf - RADAR_RANGE_EXPONENT_DB * rng.clamp(min=MIN_RANGE_M).log10()
         elif self.radar_rank == 'learned':
+            if logits is None:
+                raise ValueError("RadarImageQueryInit: radar_rank='learned' needs the radar "
+                                 'features (RadarFeatures.feats) to score the points')
             rank = logits.detach().to(dtype)
         score = torch.where(valid, rank, torch.full_like(rank, -float('inf')))
         k = min(R, N)
