@@ -18,7 +18,7 @@
 #   + query denoising, 10 groups (as SparseBEV / RaCFormer)          30.56 %
 #   + test-time ray refinement (HeatmapRayRefiner, window 2), the
 #     same checkpoint (seed 1: 44.52 -> 48.31; window 1 / 3: 34.18 /
-#     34.22, score_thr 0.2: 33.89)                                    35.38 %
+#     34.22, score_thr 0.2: 33.89; max_shift 1 / 2 m: 32.21 / 35.35)   35.38 %
 #   test split, seeds 0-2, the same checkpoints: 35.13 +- 5.14 -> 40.45 +- 5.33 % mAP
 #   (+5.31 +- 0.32 paired), ATE 0.74 -> 0.52 m, AHE 0.42 -> 0.33 m
 # (one seed each; tools/run_tables.py gives the spread.) Then, not kept (val, seeds 0 / 1):

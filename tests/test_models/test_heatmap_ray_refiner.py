@@ -42,6 +42,12 @@ def test_snaps_onto_the_peak_ray_keeping_the_camera_distance():
     uv2, _ = project_points(new.double()[None], l2i[None])
     torch.testing.assert_close(uv2[0], pix, atol=1e-3, rtol=0)      # on the peak pixel
     assert float((new.double() - o).norm()) == pytest.approx(float(cam_dist), abs=1e-5)
+    # max_shift: a longer move is not made, a shorter one is
+    shift = float((new - centre).norm())
+    for cap, want in ((shift * 0.9, False), (shift * 1.1, True)):
+        _, moved = _refiner(window=2, score_thr=0.5, max_shift=cap)(centre, hm, off, l2i,
+                                                                    IMG_HW)
+        assert moved.tolist() == [want], cap
 
 
 def test_left_alone_without_a_peak_in_the_window_or_behind_the_camera():

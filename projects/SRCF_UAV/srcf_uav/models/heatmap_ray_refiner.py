@@ -18,11 +18,12 @@ heatmap peak plus the regressed sub-cell offset. So, per detection:
 3. the camera ray ``C + t d`` (``ray_utils.rays_from_lidar2img``, ``|d| = 1``) through it
    replaces the bearing: ``c' = C + |c - C| d``; the box moves by ``c' - c``, its size,
    yaw, velocity and score are kept. A detection behind the camera, outside the image by
-   more than ``r`` cells, or without a peak above ``score_thr`` stays where it is.
+   more than ``r`` cells, without a peak above ``score_thr``, or whose move would exceed
+   ``max_shift`` metres (a peak that is not its object) stays where it is.
 
 Symbols: M detections of a sample, H x W heatmap cells, K classes.
 """
-from typing import Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 import torch
 from mmdet3d.registry import TASK_UTILS
@@ -40,13 +41,16 @@ class HeatmapRayRefiner:
     Args:
         window (int): r, the search radius in heatmap cells (>= 0).
         score_thr (float): the least heatmap value (sigmoid) a peak needs.
+        max_shift (float | None): m; a longer move is not made (None: no limit).
     """
 
-    def __init__(self, window: int = 2, score_thr: float = 0.05) -> None:
+    def __init__(self, window: int = 2, score_thr: float = 0.05,
+                 max_shift: Optional[float] = None) -> None:
         if int(window) != window or window < 0:
             raise ValueError(f'HeatmapRayRefiner: window must be an int >= 0, got {window}')
         self.window = int(window)
         self.score_thr = float(score_thr)
+        self.max_shift = None if max_shift is None else float(max_shift)
 
     def __call__(self, centres: Tensor, heatmap: Tensor, offset: Tensor, lidar2img: Tensor,
                  input_hw: Sequence[int]) -> Tuple[Tensor, Tensor]:
@@ -98,5 +102,7 @@ class HeatmapRayRefiner:
         direction = direction / direction.norm(dim=-1, keepdim=True)
         dist = (c64 - origin).norm(dim=-1, keepdim=True)
         snapped = origin + dist * direction
+        if self.max_shift is not None:
+            moved = moved & ((snapped - c64).norm(dim=-1) <= self.max_shift)
         out = torch.where(moved[:, None], snapped, c64)
         return out.to(centres.dtype), moved
