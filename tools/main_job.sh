@@ -66,13 +66,18 @@ ckpt_of() { ls -t "$work/$1"/train/epoch_*.pth | head -1; }
 train_and_test() {
   local name="$1" cfg="$2"
   echo "== train $name ($cfg) -> $work/$name/train"
+  local t0
+  t0=$(date +%s)
   "$venv/bin/mim" train mmdet3d "$cfg" --launcher none --work-dir "$work/$name/train" \
     --cfg-options "${data_opts[@]}"
+  echo "== train $name: $(( $(date +%s) - t0 )) s"
   local ckpt
   ckpt="$(ckpt_of "$name")"
   echo "== test $name ($ckpt) -> $work/$name/test"
+  t0=$(date +%s)
   "$venv/bin/mim" test mmdet3d "$cfg" --checkpoint "$ckpt" --launcher none \
     --work-dir "$work/$name/test" --cfg-options "${data_opts[@]}"
+  echo "== test $name: $(( $(date +%s) - t0 )) s"
 }
 
 echo "== 4/6 SRCF-UAV"
@@ -89,6 +94,7 @@ else
 fi
 
 echo "== 6/6 results and visualisations -> $work/results.md, $work/vis"
+t0=$(date +%s)
 "$py" tools/results_table.py "${reports[@]}" --breakdown --markdown "$work/results.md"
 # Figs. 5 / 6: key image (GT green, SRCF-UAV red) over the BEV with radar points and every
 # method; the CPU models' scores are low after one epoch, hence the low threshold + top-k
@@ -96,4 +102,5 @@ echo "== 6/6 results and visualisations -> $work/results.md, $work/vis"
   "${vis_methods[@]}" --data-root "$work/data/" --split test --num "${VIS_NUM:-8}" --spread \
   --score-thr "${VIS_SCORE_THR:-0.05}" --topk "${VIS_TOPK:-1}" --out-dir "$work/vis"
 
+echo "== results and visualisations: $(( $(date +%s) - t0 )) s"
 echo "== main job done in $(( $(date +%s) - start )) s (after install); outputs in $work"

@@ -7,7 +7,8 @@ import torch
 
 from srcf_uav.models.ray_utils import (camera_from_cam2img, camera_from_lidar2img,
                                        camera_to_world_dir, clip_rays_to_range, in_image,
-                                       inverse_3x3, linspace_depths, pixel_to_camera_dir,
+                                       inverse_3x3, key_lidar2img, linspace_depths,
+                                       pixel_to_camera_dir,
                                        pixels_to_rays, project_points, rays_from_lidar2img,
                                        sample_ray_points)
 
@@ -173,3 +174,19 @@ def test_in_image():
     depth = torch.tensor([1.0, 1.0, 1.0, 1.0, -1.0])
     torch.testing.assert_close(in_image(uv, depth, (320, 832)),
                                torch.tensor([True, True, False, False, False]))
+
+
+@pytest.mark.parametrize('form', ['tensor', 'array', 'list_of_tensors', 'single'])
+def test_key_lidar2img_takes_the_first_view_of_every_form(form):
+    views = torch.arange(3 * 16, dtype=torch.float32).reshape(3, 4, 4)
+    value = dict(tensor=views, array=views.numpy(), list_of_tensors=list(views),
+                 single=views[0])[form]
+    out = key_lidar2img(dict(lidar2img=value))
+    assert out.dtype == torch.float64 and out.shape == (4, 4)
+    torch.testing.assert_close(out, views[0].double())
+    assert key_lidar2img(dict(lidar2img=value), dtype=torch.float32).dtype == torch.float32
+
+
+def test_key_lidar2img_names_the_missing_key():
+    with pytest.raises(KeyError, match='lidar2img'):
+        key_lidar2img(dict(img_shape=(4, 4)))

@@ -51,7 +51,7 @@ from mmengine.structures import InstanceData
 from torch import Tensor, nn
 
 from .proposal_head import input_shape_of
-from .ray_utils import project_points
+from .ray_utils import key_lidar2img, project_points
 from .srcf_uav_head import SRCFUAVHead
 
 BOX_DIM = 9
@@ -219,8 +219,7 @@ class CenterFusionHead(BaseModule):
     def _geometry(self, metas: List[dict], feat: Tensor):
         in_h, in_w = input_shape_of(metas[0])
         H, W = feat.shape[-2:]
-        l2i = torch.stack([m['lidar2img'].reshape(-1, 4, 4)[0] for m in metas]).to(
-            device=feat.device, dtype=torch.float32)
+        l2i = torch.stack([key_lidar2img(m, feat.device, torch.float32) for m in metas])
         origin = torch.stack([m['radar_origin'].reshape(3) for m in metas]).to(
             device=feat.device, dtype=torch.float32)
         return dict(in_hw=(in_h, in_w), feat_hw=(H, W), stride=(in_w / W, in_h / H),

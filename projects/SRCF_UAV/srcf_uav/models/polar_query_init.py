@@ -27,23 +27,16 @@ Symbols: ``B`` batch, ``Q = num_rays * num_rings`` queries, ``C`` embed dims.
 import math
 from typing import Dict, List, Optional, Sequence, Tuple
 
-import numpy as np
 import torch
 from mmdet3d.registry import MODELS
 from mmengine.model import BaseModule
 from torch import Tensor, nn
 
 from .box_coding import normalize_xyz
-from .ray_utils import camera_from_lidar2img, linspace_depths, meta_hw, pixels_to_rays
+from .ray_utils import (camera_from_lidar2img, key_lidar2img, linspace_depths, meta_hw,
+                        pixels_to_rays)
 
 __all__ = ['PolarQueryInit', 'column_azimuth', 'camera_fov']
-
-
-def _key_lidar2img(meta: dict, device) -> Tensor:
-    m = meta['lidar2img']
-    m = m.detach().cpu().numpy() if isinstance(m, Tensor) else np.asarray(m)
-    m = torch.as_tensor(m, dtype=torch.float64, device=device)
-    return m.reshape(-1, 4, 4)[0]
 
 
 def column_azimuth(lidar2img: Tensor, u: Tensor) -> Tensor:
@@ -146,7 +139,7 @@ class PolarQueryInit(BaseModule):
     def polar_geometry(self, metas: List[dict], device) -> Dict[str, Tensor]:
         """``cam_centre (B, 3)``, ``theta_lo (B,)``, ``fov (B,)``, ``theta_step (B,)``
         (float32) of the key images."""
-        l2i = torch.stack([_key_lidar2img(m, device) for m in metas])
+        l2i = torch.stack([key_lidar2img(m, device) for m in metas])
         widths = [meta_hw(m, ('img_shape', 'pad_shape', 'batch_input_shape'))[1]
                   for m in metas]
         C, theta_lo, fov = camera_fov(l2i, widths)

@@ -73,7 +73,7 @@ from torch import Tensor
 
 from .box_coding import denormalize_xyz, normalize_xyz
 from .proposal_head import UAVProposalHead, input_shape_of
-from .ray_utils import (clip_rays_to_range, in_image, linspace_depths, meta_hw,
+from .ray_utils import (clip_rays_to_range, in_image, key_lidar2img, linspace_depths, meta_hw,
                         project_points, rays_from_lidar2img)
 
 SOURCE_UNIFORM, SOURCE_RADAR, SOURCE_PROPOSAL, SOURCE_FILLED = 0, 1, 2, 3
@@ -144,13 +144,6 @@ def _radar_origins(metas: List[dict], device, dtype) -> Tensor:
     return torch.stack([
         _meta_tensor(m, 'radar_origin', device) if 'radar_origin' in m
         else torch.zeros(3, dtype=torch.float64, device=device) for m in metas]).to(dtype)
-
-
-def _key_lidar2img(meta: dict, device) -> Tensor:
-    """The key image's (first) ``lidar2img`` as ``(4, 4)`` float64."""
-    m = _meta_tensor(meta, 'lidar2img', device)
-    assert m is not None, 'metas need lidar2img'
-    return m[0] if m.dim() == 3 else m
 
 
 def _img_hw(meta: dict) -> Tuple[int, int]:
@@ -380,7 +373,7 @@ class RadarImageQueryInit(BaseModule):
         pcr = torch.as_tensor(self.pc_range, device=device, dtype=dtype)
         valid = valid & ((xyz >= pcr[:3]) & (xyz <= pcr[3:])).all(-1)
         # camera FoV: projects into the key image with positive depth
-        l2i = torch.stack([_key_lidar2img(m, device) for m in metas]).to(dtype)
+        l2i = torch.stack([key_lidar2img(m, device) for m in metas]).to(dtype)
         uv, depth = project_points(xyz, l2i)
         for b in range(B):
             h, w = _img_hw(metas[b])
@@ -428,7 +421,7 @@ class RadarImageQueryInit(BaseModule):
         valid = scores >= self.proposal_score_thr  # (B, P)
         # rays in float64 from the key image's lidar2img (eqs. 1-4, as the RQ
         # decomposition's K, R, C give them; ray_utils.rays_from_lidar2img)
-        l2i = torch.stack([_key_lidar2img(m, device) for m in metas])
+        l2i = torch.stack([key_lidar2img(m, device) for m in metas])
         origins, dirs = rays_from_lidar2img(centers.double(), l2i)   # (B, P, 3)
         depths = self.depths.to(device, torch.float64)
         if self.clip_rays_to_range and self.depth_interval is not None:
@@ -520,7 +513,7 @@ class RadarImageQueryInit(BaseModule):
         embed_idx = torch.where(source == SOURCE_FILLED, SOURCE_UNIFORM, source)
         query_feat = self.source_embed(embed_idx) + self.pos_encoder(xyz_n)
         if self.heatmap_embed is not None and proposal is not None:
-            l2i = torch.stack([_key_lidar2img(m, device) for m in metas])
+            l2i = torch.stack([key_lidar2img(m, device) for m in metas])
             h = heatmap_at_points(proposal['heatmap'].detach(), xyz.detach(), l2i,
                                   input_shape_of(metas[0]))
             query_feat = query_feat + self.heatmap_embed(h.unsqueeze(-1).to(query_feat.dtype))

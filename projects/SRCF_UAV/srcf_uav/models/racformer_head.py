@@ -22,7 +22,7 @@ from mmdet3d.registry import MODELS
 from mmengine.structures import InstanceData
 from torch import Tensor
 
-from .ray_utils import project_points
+from .ray_utils import key_lidar2img, project_points
 from .srcf_uav_head import SRCFUAVHead
 
 __all__ = ['RaCFormerHead']
@@ -87,8 +87,7 @@ class RaCFormerHead(SRCFUAVHead):
         B, _, h, w = logits.shape
         sy, sx = out['depth_stride']
         vt = self.view_transform
-        l2i = torch.stack([torch.as_tensor(m['lidar2img']).reshape(-1, 4, 4)[0]
-                           for m in metas]).to(logits.device, torch.float32)
+        l2i = torch.stack([key_lidar2img(m, logits.device, torch.float32) for m in metas])
         idx = [[] for _ in range(4)]
         for b, gt in enumerate(batch_gt_instances_3d):
             boxes = gt.bboxes_3d

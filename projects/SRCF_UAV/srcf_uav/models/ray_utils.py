@@ -22,6 +22,7 @@ and inverse have no ONNX export; the query initialisation uses it, so the detect
 """
 from typing import Sequence, Tuple, Union
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -228,6 +229,19 @@ def shape_hw(shape) -> Tuple[int, int]:
     if isinstance(shape, (list, tuple)) and len(shape) and isinstance(shape[0], (list, tuple)):
         shape = shape[0]
     return int(shape[0]), int(shape[1])
+
+
+def key_lidar2img(meta: dict, device=None, dtype: torch.dtype = torch.float64) -> Tensor:
+    """The key (first) view's ``lidar2img`` of one sample's meta as ``(4, 4)``: the meta
+    holds one ``(4, 4)`` or ``V`` of them (``(V, 4, 4)``, a list of tensors or arrays)."""
+    m = meta.get('lidar2img')
+    if m is None:
+        raise KeyError('meta needs lidar2img')
+    if isinstance(m, (list, tuple)) and len(m) and isinstance(m[0], Tensor):
+        m = torch.stack(list(m))
+    m = m.detach() if isinstance(m, Tensor) else torch.as_tensor(np.asarray(m))
+    return m.to(device=device if device is not None else m.device,
+                dtype=dtype).reshape(-1, 4, 4)[0]
 
 
 def meta_hw(meta: dict, keys: Sequence[str]) -> Tuple[int, int]:

@@ -33,7 +33,7 @@ from mmdet3d.structures import LiDARInstance3DBoxes
 
 from .box_coding import QUERY_DIM, lidar_to_query
 from .proposal_head import input_shape_of
-from .query_init import _key_lidar2img
+from .ray_utils import key_lidar2img
 from .srcf_uav_decoder import decoder_geometry
 
 
@@ -354,7 +354,7 @@ class SRCFUAVHead(BaseModule):
         if len(bboxes) == 0:
             return bboxes
         old = bboxes.gravity_center
-        l2i = _key_lidar2img(meta, heatmap.device)
+        l2i = key_lidar2img(meta, heatmap.device)
         new, _ = self.ray_refiner(old, heatmap.float(), offset.float(), l2i,
                                   input_shape_of(meta))
         t = bboxes.tensor.clone()
