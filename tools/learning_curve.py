@@ -12,7 +12,8 @@ training minutes at a validation add up, over the training lines before it, the 
 since the previous training line (the gap between their ``iter`` values) times ``time``;
 validation and data loading outside the iteration time do not count. ``--point`` adds one
 point from a ``uav_metric.json`` (or the newest one under a folder), e.g. a run tested only
-at its end, at the training minutes given. The figure is written with matplotlib's Agg
+at its end, at the training minutes given, or at those of a training work dir's log
+(``LABEL=WORK_DIR:REPORT``). The figure is written with matplotlib's Agg
 backend, and the points are printed as a table.
 """
 import argparse
@@ -113,17 +114,22 @@ def split_label(spec: str, option: str):
     return label, rest
 
 
-def report_point(spec: str):
+def report_point(spec: str, metric: str = DEFAULT_METRIC):
     """``LABEL=MINUTES:REPORT`` -> ``(label, minutes, mAP %)`` from the report's
-    ``overall`` mAP."""
+    ``overall`` mAP; MINUTES is a number or a training work dir, whose log's training
+    minutes are taken (the point of a run tested only after its last iteration)."""
     label, rest = split_label(spec, '--point')
     minutes, sep, path = rest.partition(':')
-    try:
-        minutes = float(minutes)
-    except ValueError:
-        sep = ''
+    if sep and osp.isdir(minutes):
+        minutes = train_minutes(read_log(find_log(minutes)), metric)
+    else:
+        try:
+            minutes = float(minutes)
+        except ValueError:
+            sep = ''
     if not sep or not path:
-        raise SystemExit(f'--point {spec!r}: expected LABEL=MINUTES:UAV_METRIC_JSON_OR_DIR')
+        raise SystemExit(f'--point {spec!r}: expected LABEL=MINUTES:UAV_METRIC_JSON_OR_DIR '
+                         '(MINUTES a number or a training work dir)')
     m_ap = load_row(find_report(path))['mAP']
     return label, minutes, None if m_ap is None else m_ap * PERCENT
 
@@ -139,7 +145,7 @@ def collect(runs=(), points=(), metric: str = DEFAULT_METRIC) -> dict:
         print(f'{label}: {path} ({len(found)} validation points)')
         curves.setdefault(label, []).extend(found)
     for spec in points:
-        label, minutes, value = report_point(spec)
+        label, minutes, value = report_point(spec, metric)
         if value is not None:
             curves.setdefault(label, []).append((minutes, value))
     return {label: sorted(pts) for label, pts in curves.items()}
@@ -182,7 +188,8 @@ def main(argv=None):
                    help='a training work dir (repeatable)')
     p.add_argument('--point', action='append', default=[],
                    metavar='LABEL=MINUTES:REPORT', help='one point from a uav_metric.json '
-                   'or the newest under a folder (repeatable)')
+                   'or the newest under a folder, at MINUTES or at the training minutes of '
+                   'the work dir MINUTES (repeatable)')
     p.add_argument('--metric', default=DEFAULT_METRIC, help='validation key in the log')
     p.add_argument('--out', default=DEFAULT_OUT, help='PNG to write')
     p.add_argument('--title', default='', help='figure title')

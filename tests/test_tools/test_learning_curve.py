@@ -69,6 +69,14 @@ def test_figure_from_runs_and_points(tmp_path, load_tool, capsys):
     assert ['SparseBEV', '12.5', '3.10'] in table
 
 
+def test_point_at_a_work_dirs_training_minutes(tmp_path, load_tool):
+    tool = load_tool('learning_curve')
+    run = _work_dir(tmp_path / 'srcf' / 'train', LINES)
+    report = _report(tmp_path / 'srcf' / 'test' / 'uav_metric.json', 0.25)
+    label, minutes, m_ap = tool.report_point(f'refined={run}:{report}')
+    assert (label, minutes, m_ap) == ('refined', pytest.approx(TOTAL_MIN), pytest.approx(25.0))
+
+
 def test_bad_specs(tmp_path, load_tool):
     tool = load_tool('learning_curve')
     with pytest.raises(SystemExit, match='no vis_data/scalars.json'):
