@@ -6,8 +6,10 @@ mmengine's training logs (and end-of-training test reports).
         [--out learning_curve.png] [--title TITLE] [--xlabel XLABEL]
 
 ``--run`` reads the newest ``*/vis_data/scalars.json`` (else ``*/vis_data/<timestamp>.json``)
-under ``WORK_DIR``: JSON lines, training lines with ``iter`` and ``time`` (seconds per
-iteration, averaged over the logger interval), validation lines with ``UAV/mAP``. The
+under ``WORK_DIR`` (a label given again continues the minutes and iterations of its
+previous ``--run``: a run resumed into a new log): JSON lines, training lines with
+``iter`` and ``time`` (seconds per iteration, averaged over the logger interval),
+validation lines with ``UAV/mAP``. The
 training minutes at a validation add up, over the training lines before it, the iterations
 since the previous training line (the gap between their ``iter`` values) times ``time``;
 validation and data loading outside the iteration time do not count. ``--point`` adds one
@@ -61,10 +63,11 @@ def is_train_line(d: dict, metric: str = DEFAULT_METRIC) -> bool:
     return 'iter' in d and 'time' in d and metric not in d
 
 
-def timeline(lines, metric: str = DEFAULT_METRIC):
+def timeline(lines, metric: str = DEFAULT_METRIC, start=(0.0, 0)):
     """Yield ``(training minutes so far, line)`` for each parsed line; a training line's
-    own iterations count towards it."""
-    minutes, last_iter = 0.0, 0
+    own iterations count towards it. ``start``: ``(minutes, iteration)`` where the log
+    begins (a run resumed after an earlier log)."""
+    minutes, last_iter = start
     for d in parse_lines(lines):
         if is_train_line(d, metric):
             gap = d['iter'] - last_iter
@@ -77,15 +80,21 @@ def timeline(lines, metric: str = DEFAULT_METRIC):
 
 def train_minutes(lines, metric: str = DEFAULT_METRIC) -> float:
     """Total training minutes of the log ``lines``."""
-    minutes = 0.0
-    for minutes, _ in timeline(lines, metric):
-        pass
-    return minutes
+    return log_end(lines, metric)[0]
 
 
-def val_points(lines, metric: str = DEFAULT_METRIC) -> list:
+def log_end(lines, metric: str = DEFAULT_METRIC, start=(0.0, 0)):
+    """``(training minutes, last iteration)`` at the end of the log ``lines``."""
+    minutes, last_iter = start
+    for minutes, d in timeline(lines, metric, start):
+        if is_train_line(d, metric):
+            last_iter = d['iter']
+    return minutes, last_iter
+
+
+def val_points(lines, metric: str = DEFAULT_METRIC, start=(0.0, 0)) -> list:
     """``[(training minutes, metric * 100), ...]`` at each validation line with ``metric``."""
-    return [(m, d[metric] * PERCENT) for m, d in timeline(lines, metric)
+    return [(m, d[metric] * PERCENT) for m, d in timeline(lines, metric, start)
             if d.get(metric) is not None]
 
 
@@ -137,11 +146,15 @@ def report_point(spec: str, metric: str = DEFAULT_METRIC):
 def collect(runs=(), points=(), metric: str = DEFAULT_METRIC) -> dict:
     """``{label: [(minutes, mAP %), ...] sorted by minutes}`` from ``--run`` and
     ``--point`` specs, labels in first-seen order."""
-    curves = {}
+    curves, ends = {}, {}
     for spec in runs:
         label, work_dir = split_label(spec, '--run')
         path = find_log(work_dir)
-        found = val_points(read_log(path), metric)
+        lines = read_log(path)
+        # a label given again continues its previous log (a resumed run)
+        start = ends.get(label, (0.0, 0))
+        found = val_points(lines, metric, start)
+        ends[label] = log_end(lines, metric, start)
         print(f'{label}: {path} ({len(found)} validation points)')
         curves.setdefault(label, []).extend(found)
     for spec in points:

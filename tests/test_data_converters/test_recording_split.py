@@ -180,3 +180,32 @@ def test_main_job_simulate_settings_reach_every_condition_in_every_split():
     # the converter compensates the simulator's driver latencies
     assert conv.sensor_latency_s == dict(camera=sim['camera_latency_s'],
                                          radar=sim['radar_latency_s'])
+
+
+def test_x4_simulator_config_adds_training_recordings_only():
+    """uav_sim_small_x4.py (the long CPU schedule's data): four times the training
+    recordings, the first 16 being uav_sim_small's (same seed, same index), every condition
+    four times; val and test exactly uav_sim_small's."""
+    import collections
+    from pathlib import Path
+
+    from mmengine.config import Config
+
+    from srcf_uav_converters import simulate
+    root = Path(__file__).resolve().parents[2]
+    small = Config.fromfile(str(root / 'configs/simulator/uav_sim_small.py')).to_dict()
+    x4 = Config.fromfile(str(root / 'configs/simulator/uav_sim_small_x4.py')).to_dict()
+    assert x4['split_sizes']['train'] == dict(
+        small['split_sizes']['train'], num_recordings=4 * small['split_sizes']['train'][
+            'num_recordings'])
+    for split in ('val', 'test'):
+        assert x4['split_sizes'][split] == small['split_sizes'][split]
+    assert {k: v for k, v in x4.items() if k != 'split_sizes'} == \
+        {k: v for k, v in small.items() if k != 'split_sizes'}
+    cfg = dict(x4, **x4['split_sizes']['train'])
+    combos = collections.Counter(
+        (c['scene'], c['lighting'], c['drone'])
+        for c in (simulate.combination(cfg, i) for i in range(cfg['num_recordings'])))
+    assert len(combos) == len(small['scene_list']) * len(small['lighting_list']) * len(
+        small['drone_list'])
+    assert set(combos.values()) == {4}          # each (scene, lighting, drone) 4 times

@@ -69,6 +69,20 @@ def test_figure_from_runs_and_points(tmp_path, load_tool, capsys):
     assert ['SparseBEV', '12.5', '3.10'] in table
 
 
+def test_a_resumed_run_continues_its_first_log(tmp_path, load_tool):
+    """--run LABEL twice: the second log (a resume from iteration 25) starts at the first
+    log's minutes and counts its first window from iteration 25, not from 0."""
+    tool = load_tool('learning_curve')
+    first = _work_dir(tmp_path / 'a', LINES[:4])
+    second = _work_dir(tmp_path / 'b', LINES[5:])
+    curves = tool.collect(runs=[f'run={first}', f'run={second}'])
+    assert [p[0] for p in curves['run']] == pytest.approx([EPOCH1_MIN, TOTAL_MIN])
+    assert [p[1] for p in curves['run']] == pytest.approx([5.0, 12.5])
+    # alone, the second log counts its first window from iteration 0 (35 x 3 s)
+    alone = tool.collect(runs=[f'other={second}'])['other']
+    assert alone[0][0] == pytest.approx((35 * 3.0 + 15 * 2.0) / 60)
+
+
 def test_point_at_a_work_dirs_training_minutes(tmp_path, load_tool):
     tool = load_tool('learning_curve')
     run = _work_dir(tmp_path / 'srcf' / 'train', LINES)
