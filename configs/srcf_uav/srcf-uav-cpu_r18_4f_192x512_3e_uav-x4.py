@@ -19,11 +19,9 @@ _base_ = ['./srcf-uav-cpu_r18_4f_192x512_1e_uav.py']
 
 max_epochs = 3
 val_begin = 2
-param_scheduler = [
-    dict(type='LinearLR', start_factor=1.0 / 3, by_epoch=False, begin=0,
-         end={{_base_.warmup_iters}}),
-    dict(type='CosineAnnealingLR', T_max=max_epochs, eta_min_ratio=1e-3, by_epoch=True,
-         begin=0, end=max_epochs, convert_to_iter_based=True),
-]
+# the base's schedulers, the cosine decay stretched over max_epochs
+param_scheduler = [dict(s, T_max=max_epochs, end=max_epochs)
+                   if s['type'] == 'CosineAnnealingLR' else s
+                   for s in _base_.param_scheduler]
 train_cfg = dict(max_epochs=max_epochs, val_begin=val_begin, val_interval=1)
 default_hooks = dict(checkpoint=dict(interval=1, max_keep_ckpts=1))
