@@ -135,3 +135,5 @@ def test_head_loss_has_the_objectness_term_and_it_learns():
     torch.testing.assert_close(head._gt_centres(gt, 'cpu'), torch.tensor([[1.0, 12.0, 3.1]]))
     gt.bboxes_3d = box
     torch.testing.assert_close(head._gt_centres(gt, 'cpu'), torch.tensor([[1.0, 12.0, 3.1]]))
+    gt.bboxes_3d = torch.cat([box, torch.tensor([[0.5, -0.5]])], 1)   # with (vx, vy)
+    torch.testing.assert_close(head._gt_centres(gt, 'cpu'), torch.tensor([[1.0, 12.0, 3.1]]))

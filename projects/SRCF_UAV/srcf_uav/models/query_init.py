@@ -314,23 +314,26 @@ class RadarImageQueryInit(BaseModule):
         if heatmap_prior:
             if self.proposal_head is None:
                 raise ValueError('RadarImageQueryInit: heatmap_prior needs a proposal_head')
-            self.heatmap_embed = nn.Sequential(
-                nn.Linear(1, embed_dims), nn.ReLU(inplace=True),
-                nn.Linear(embed_dims, embed_dims))
-            self._zero_last(self.heatmap_embed)
+            self.heatmap_embed = self._scalar_embed(embed_dims)
         self.radar_objectness = self.objectness_embed = None
         if radar_objectness is not None:
             cfg = dict(radar_objectness)
             cfg.setdefault('type', 'RadarObjectness')
             cfg.setdefault('embed_dims', embed_dims)
             self.radar_objectness = MODELS.build(cfg)
-            self.objectness_embed = nn.Sequential(
-                nn.Linear(1, embed_dims), nn.ReLU(inplace=True),
-                nn.Linear(embed_dims, embed_dims))
-            self._zero_last(self.objectness_embed)
+            self.objectness_embed = self._scalar_embed(embed_dims)
         if radar_rank == 'learned' and self.radar_objectness is None:
             raise ValueError("RadarImageQueryInit: radar_rank='learned' needs "
                              'radar_objectness')
+
+    @classmethod
+    def _scalar_embed(cls, embed_dims: int) -> nn.Sequential:
+        """A scalar prior -> ``(..., C)`` feature MLP whose last layer starts at zero
+        (``heatmap_embed``, ``objectness_embed``: an untrained prior adds nothing)."""
+        mlp = nn.Sequential(nn.Linear(1, embed_dims), nn.ReLU(inplace=True),
+                            nn.Linear(embed_dims, embed_dims))
+        cls._zero_last(mlp)
+        return mlp
 
     @staticmethod
     def _zero_last(mlp: nn.Sequential) -> None:

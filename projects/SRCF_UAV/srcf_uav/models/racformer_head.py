@@ -93,8 +93,7 @@ class RaCFormerHead(SRCFUAVHead):
             boxes = gt.bboxes_3d
             if len(boxes) == 0:
                 continue
-            centre = boxes.gravity_center if hasattr(boxes, 'gravity_center') else boxes[:, :3]
-            centre = centre.to(logits.device, torch.float32)
+            centre = self._gt_centres(gt, logits.device)
             uv, depth = project_points(centre[None], l2i[b:b + 1])
             uv, depth = uv[0], depth[0]
             col = torch.floor(uv[:, 0] / sx).long()

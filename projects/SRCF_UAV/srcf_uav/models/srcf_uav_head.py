@@ -366,7 +366,8 @@ class SRCFUAVHead(BaseModule):
         """(G, 3) gravity centres of a sample's GT boxes (mmdet3d's box structure)."""
         boxes = gt.bboxes_3d
         if not hasattr(boxes, 'gravity_center'):
-            boxes = LiDARInstance3DBoxes(torch.as_tensor(boxes, dtype=torch.float32))
+            boxes = torch.as_tensor(boxes, dtype=torch.float32)
+            boxes = LiDARInstance3DBoxes(boxes, box_dim=boxes.shape[-1])
         return boxes.gravity_center.to(device=device, dtype=torch.float32)
 
     @staticmethod
