@@ -412,17 +412,20 @@ def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
         assert (None if refiner is None else refiner.window) == want, opt
 
 
-def test_long_x4_schedule_is_the_cpu_model_for_three_epochs():
-    """srcf-uav-cpu_*_3e_uav-x4: the 1-epoch CPU config's model, optimiser and test-time
-    refinement, 3 epochs of cosine decay, validations after epochs 2 and 3."""
+@pytest.mark.parametrize('name,epochs,val_begin', [
+    ('srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py', 3, 2),
+    ('srcf-uav-cpu_r18_4f_192x512_5e_uav-x4.py', 5, 4)])
+def test_long_x4_schedules_are_the_cpu_model_for_more_epochs(name, epochs, val_begin):
+    """srcf-uav-cpu_*_{3,5}e_uav-x4: the 1-epoch CPU config's model, optimiser and test-time
+    refinement, the cosine decay over all epochs, validations from val_begin on."""
     base = Config.fromfile(osp.join(ROOT, 'configs', 'srcf_uav',
                                     'srcf-uav-cpu_r18_4f_192x512_1e_uav.py'))
-    cfg = Config.fromfile(osp.join(ROOT, 'configs', 'srcf_uav',
-                                   'srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py'))
+    cfg = Config.fromfile(osp.join(ROOT, 'configs', 'srcf_uav', name))
     assert cfg.model == base.model and cfg.optim_wrapper == base.optim_wrapper
     assert cfg.train_dataloader == base.train_dataloader
     assert (cfg.train_cfg.max_epochs, cfg.train_cfg.val_begin, cfg.train_cfg.val_interval) \
-        == (3, 2, 1)
+        == (epochs, val_begin, 1)
     warmup, cosine = cfg.param_scheduler
     assert warmup.end == base.warmup_iters
-    assert cosine.T_max == cosine.end == 3 and cosine.convert_to_iter_based
+    assert cosine.T_max == cosine.end == epochs and cosine.convert_to_iter_based
+    assert cosine.eta_min_ratio == base.param_scheduler[1].eta_min_ratio

@@ -1,0 +1,17 @@
+# The long CPU schedule for 5 epochs: srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py (the CPU
+# config's model, input, batch, optimiser, query denoising and test-time ray refinement on
+# the 64 training recordings of configs/simulator/uav_sim_small_x4.py) with the cosine
+# decay over 5 epochs and validations after epochs 4 and 5 (~6620 iterations; ~94 min at
+# 0.85 s/iteration with avx512_bf16, ~115 min in fp32 at 1.03 s).
+# Data and training as the 3-epoch config's header says, with this config.
+# Why: the 3-epoch run (59.21 % test mAP, ATE 0.425 m, AHE 0.254 m) left issue #12's long
+# target (>= 70 % / 0.3 m / 0.2 m in <= 2 h) unmet with ~45 min of the budget unused.
+_base_ = ['./srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py']
+
+max_epochs = 5
+val_begin = 4
+# the base's schedulers, the cosine decay stretched over max_epochs
+param_scheduler = [dict(s, T_max=max_epochs, end=max_epochs)
+                   if s['type'] == 'CosineAnnealingLR' else s
+                   for s in _base_.param_scheduler]
+train_cfg = dict(max_epochs=max_epochs, val_begin=val_begin, val_interval=1)
