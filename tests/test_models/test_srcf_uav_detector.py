@@ -87,6 +87,45 @@ def test_stop_prev_grad_history_without_grad_in_eval_mode():
     assert calls == [(8, True, True)]
 
 
+def test_img_channels_last_is_the_same_function():
+    """``img_channels_last=True``: the encoder's weights stay channels-last through
+    ``init_weights`` and ``load_state_dict``, the FPN levels come back contiguous, and
+    levels, head outputs, losses and gradients equal the NCHW model's with the same
+    weights (fp32, to float tolerance)."""
+    cfg = small_model_cfg()
+    cfg.img_backbone.zero_init_residual = False     # gradients in every residual branch
+    cfg.img_channels_last = False
+    ref = build_model(cfg)
+    cfg.img_channels_last = True
+    cl = build_model(cfg)
+    cl.load_state_dict(ref.state_dict())
+    w = cl.img_backbone.conv1.weight
+    assert w.is_contiguous(memory_format=torch.channels_last) and not w.is_contiguous()
+    assert ref.img_backbone.conv1.weight.is_contiguous()
+    inputs, samples = make_batch(seed=4)
+    ref.eval()
+    cl.eval()
+    with torch.no_grad():
+        flat = inputs['imgs'].flatten(0, 1)
+        for a, b in zip(ref._encode_images(flat), cl._encode_images(flat)):
+            assert b.is_contiguous()
+            torch.testing.assert_close(b, a, rtol=1e-4, atol=1e-4)
+        for a, b in zip(ref(inputs, samples, mode='tensor'), cl(inputs, samples, mode='tensor')):
+            torch.testing.assert_close(b[-1], a[-1], rtol=1e-3, atol=1e-3)
+    totals = []
+    for model in (ref, cl):
+        model.train()
+        torch.manual_seed(0)                          # the same denoising noise
+        losses = model.loss(inputs, samples)
+        total = sum(v for k, v in losses.items() if 'loss' in k)
+        total.backward()
+        totals.append(total.detach())
+    torch.testing.assert_close(totals[1], totals[0], rtol=1e-4, atol=1e-4)
+    for name in ('img_backbone.conv1.weight', 'img_neck.fpn_convs.0.conv.weight'):
+        ga, gb = (dict(m.named_parameters())[name].grad for m in (ref, cl))
+        torch.testing.assert_close(gb, ga, rtol=1e-3, atol=1e-5 * float(ga.abs().max()))
+
+
 def _no_dropout(cfg):
     lc = cfg.pts_bbox_head.decoder.layer_cfg
     lc.dropout = lc.ffn_drop = 0.0

@@ -56,6 +56,13 @@ class SRCFUAV(Base3DDetector):
             is not encoded again (``FrameFeatureCache``): consecutive test samples of a
             recording share history frames. Cleared by ``train()`` and
             ``load_state_dict``.
+        img_channels_last (bool): run the image encoder (backbone + neck) in the
+            channels-last memory format: its weights are converted at build time, each
+            image batch in ``_encode_images``, and the FPN levels come back contiguous, so
+            everything after the encoder sees the layout it always had. The same function
+            (fp32 levels equal to ~1e-5 relative, tested); on a CPU it avoids ATen's NCHW
+            ``max_pool2d`` (the ResNet stem's, ~13x slower than the channels-last kernel
+            at 64 x 144 x 256) and oneDNN's layout reorders around every convolution.
         data_preprocessor (dict): ``Det3DDataPreprocessor`` config (the dataset config's
             ``img_data_preprocessor``).
         train_cfg / test_cfg (dict, optional): mmdet3d-style; ``train_cfg['pts']`` /
@@ -72,6 +79,7 @@ class SRCFUAV(Base3DDetector):
                  backbone_checkpoint: Optional[str] = None,
                  scratch_backbone: Optional[dict] = None,
                  frame_cache_size: int = 0,
+                 img_channels_last: bool = False,
                  data_preprocessor: Optional[dict] = None,
                  train_cfg: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
@@ -96,6 +104,10 @@ class SRCFUAV(Base3DDetector):
         self.train_cfg = train_cfg
         self.test_cfg = test_cfg
         self.frame_cache = FrameFeatureCache(frame_cache_size) if frame_cache_size else None
+        self.img_channels_last = img_channels_last
+        if img_channels_last:
+            self.img_backbone.to(memory_format=torch.channels_last)
+            self.img_neck.to(memory_format=torch.channels_last)
 
     def train(self, mode: bool = True):
         """As ``nn.Module.train``; also empties the frame cache (the weights may change)."""
@@ -113,8 +125,11 @@ class SRCFUAV(Base3DDetector):
 
     # ------------------------------------------------------------------ features
     def _encode_images(self, imgs: Tensor) -> List[Tensor]:
-        """(M, 3, H, W) -> FPN levels [(M, C, H_l, W_l)]."""
-        return list(self.img_neck(self.img_backbone(imgs)))
+        """(M, 3, H, W) -> FPN levels [(M, C, H_l, W_l)], contiguous."""
+        if not self.img_channels_last:
+            return list(self.img_neck(self.img_backbone(imgs)))
+        imgs = imgs.contiguous(memory_format=torch.channels_last)
+        return [f.contiguous() for f in self.img_neck(self.img_backbone(imgs))]
 
     def extract_img_feat(self, imgs: Tensor, num_key_views: int,
                          use_cache: bool = True) -> List[Tensor]:
