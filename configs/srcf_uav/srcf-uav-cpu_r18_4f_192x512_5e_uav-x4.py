@@ -1,11 +1,15 @@
 # The long CPU schedule for 5 epochs: srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py (the CPU
 # config's model, input, batch, optimiser, query denoising and test-time ray refinement on
 # the 64 training recordings of configs/simulator/uav_sim_small_x4.py) with the cosine
-# decay over 5 epochs and validations after epochs 4 and 5 (~6620 iterations; ~94 min at
-# 0.85 s/iteration with avx512_bf16, ~115 min in fp32 at 1.03 s).
+# decay over 5 epochs and validations after epochs 4 and 5 (6620 iterations).
 # Data and training as the 3-epoch config's header says, with this config.
 # Why: the 3-epoch run (59.21 % test mAP, ATE 0.425 m, AHE 0.254 m) left issue #12's long
 # target (>= 70 % / 0.3 m / 0.2 m in <= 2 h) unmet with ~45 min of the budget unused.
+# Measured (seed 0, 2 threads, bf16 on avx512_bf16, 0.66-0.69 s/iteration quiet; 94.4 min
+# of training wall time with both validations, partly shared and paused): val 53.23 % mAP
+# after epoch 4, 47.28 % after 5; test 49.74 % mAP, ATE 0.478 m, AHE 0.186 m: below the
+# 3-epoch run's mAP (one seed each, fp32 there), the long target still not reached
+# (projects/SRCF_UAV/README.md, "Four times the training recordings").
 _base_ = ['./srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py']
 
 max_epochs = 5

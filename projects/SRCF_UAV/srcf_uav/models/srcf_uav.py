@@ -60,9 +60,10 @@ class SRCFUAV(Base3DDetector):
             channels-last memory format: its weights are converted at build time, each
             image batch in ``_encode_images``, and the FPN levels come back contiguous, so
             everything after the encoder sees the layout it always had. The same function
-            (fp32 levels equal to ~1e-5 relative, tested); on a CPU it avoids ATen's NCHW
-            ``max_pool2d`` (the ResNet stem's, ~13x slower than the channels-last kernel
-            at 64 x 144 x 256) and oneDNN's layout reorders around every convolution.
+            (fp32 levels, losses and gradients equal to 1e-4, tested); on a CPU it avoids
+            ATen's NCHW ``max_pool2d`` (the ResNet stem's: 29 against 2.2 ms channels-last
+            at 1 x 64 x 144 x 256, 1 thread) and oneDNN's layout reorders. Off in the
+            configs (README: "Channels-last image encoder").
         data_preprocessor (dict): ``Det3DDataPreprocessor`` config (the dataset config's
             ``img_data_preprocessor``).
         train_cfg / test_cfg (dict, optional): mmdet3d-style; ``train_cfg['pts']`` /
