@@ -127,9 +127,9 @@ class SRCFUAV(Base3DDetector):
     # ------------------------------------------------------------------ features
     def _encode_images(self, imgs: Tensor) -> List[Tensor]:
         """(M, 3, H, W) -> FPN levels [(M, C, H_l, W_l)], contiguous."""
-        if not self.img_channels_last:
-            return list(self.img_neck(self.img_backbone(imgs)))
-        imgs = imgs.contiguous(memory_format=torch.channels_last)
+        if self.img_channels_last:
+            imgs = imgs.contiguous(memory_format=torch.channels_last)
+        # a no-op (the same tensor) for levels already contiguous, i.e. the NCHW encoder's
         return [f.contiguous() for f in self.img_neck(self.img_backbone(imgs))]
 
     def extract_img_feat(self, imgs: Tensor, num_key_views: int,
