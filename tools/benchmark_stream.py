@@ -21,6 +21,10 @@ on key frames. Prints, per key frame (medians over ``--iters`` after ``--warmup`
   ``--key-every``-th a key frame (camera 30 fps vs 5 Hz key frames: 6): frames per second
   and the image encoder's call count (one per frame).
 
+``--profile-head N`` also prints ``torch.profiler``'s operator table (grouped by input
+shape, by self CPU time) of N streaming key frames' part after the encode
+(``UAVStreamInferencer._predict``: cached levels stacked, radar encoder, head, decoding).
+
 The history stride and the gap that resets the cache come from the converter config
 (``history_stride``, ``(history_stride + history_gap_tolerance) / --fps``).
 """
@@ -114,7 +118,32 @@ def parse_args(argv: Optional[List[str]] = None):
     p.add_argument('--jpeg-quality', type=int, default=90)
     p.add_argument('--converter-config', default=CONVERTER_CONFIG)
     p.add_argument('--cfg-options', nargs='+', default=[], help='key=value for the config')
+    p.add_argument('--profile-head', type=int, default=0, metavar='N',
+                   help="profile N key frames' head part (after the encode); 0: off")
+    p.add_argument('--profile-rows', type=int, default=25, help='operator rows printed')
     return p.parse_args(argv)
+
+
+def profile_head(inf, push, num: int, rows: int) -> str:
+    """``torch.profiler`` table of ``num`` calls of the inferencer's head part on one
+    captured key frame (the cache full)."""
+    from torch.profiler import profile
+    captured = []
+    predict = inf._predict
+    inf._predict = lambda *a: captured.append(a) or predict(*a)
+    try:
+        for _ in range(inf.cache_size):
+            push(False)
+        push(True)
+    finally:
+        del inf._predict                 # the class's method again
+    predict(*captured[0])                # warm-up
+    with profile(record_shapes=True) as prof:
+        for _ in range(num):
+            predict(*captured[0])
+    return prof.key_averages(group_by_input_shape=True).table(
+        sort_by='self_cpu_time_total', row_limit=rows, max_name_column_width=40,
+        max_shapes_column_width=70)
 
 
 def run_e2e(args, inf, jpegs: List[bytes], push) -> dict:
@@ -248,6 +277,8 @@ def main(argv: Optional[List[str]] = None) -> dict:
             e2e = run_e2e(args, inf, jpegs, push)
         finally:
             del model._encode_images     # the class's method again
+        head_table = (profile_head(inf, push, args.profile_head, args.profile_rows)
+                      if args.profile_head else None)
 
     res = dict(
         config=args.config, threads=args.threads, bf16=args.bf16, frames=T, stride=stride,
@@ -260,6 +291,9 @@ def main(argv: Optional[List[str]] = None) -> dict:
     res.update(ratios(res['stream_ms'], res['full_ms'], res['encode_ms']))
     res['min_ratios'] = ratios(**{f'{k}_ms': v for k, v in res['min_ms'].items()})
     print(format_report(res, args.iters, args.warmup))
+    if head_table:
+        print(f'head part of {args.profile_head} key frames (times summed over them):')
+        print(head_table)
     return res
 
 

@@ -85,9 +85,13 @@ model = dict(
         # our addition, test time only (HeatmapRayRefiner): each box takes its bearing
         # from the proposal heatmap's peak within WINDOW cells of its projection (the
         # camera's angle), keeping its distance from the camera (the radar's range);
-        # after 1 epoch the error across the line of sight was twice the error along it
+        # after 1 epoch the error across the line of sight was twice the error along it;
+        # score_weight W: each score becomes score^(1-W) * peak^W, the heatmap's peak in
+        # that window (the radar queries' errors are in which radar point is the drone);
+        # chosen on val over 2 checkpoints: W = 0 / 0.2 / 0.3 / 0.4 / 0.5 -> mean 39.1 /
+        # 53.8 / 53.5 / 49.0 / 41.2 % mAP (README, "Heatmap score fusion")
         test_cfg=dict(max_num=100, score_threshold=0.05, circle_nms_radius=2.0,
-                      ray_refine=dict(window=2, score_thr=0.05))))
+                      ray_refine=dict(window=2, score_thr=0.05, score_weight=0.2))))
 
 # 192x512: ratio 1 = the source width (1920) fitted to 512 px (-> 512x288), 192 rows kept.
 img_size = (192, 512)

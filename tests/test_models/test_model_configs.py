@@ -387,8 +387,9 @@ def test_backbone_checkpoint_is_loaded(tmp_path):
 
 
 def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
-    """SRCF-UAV-cpu refines at test time (HeatmapRayRefiner, window 2); the baselines
-    without a proposal heatmap switch it off; `--cfg-options` changes or drops it."""
+    """SRCF-UAV-cpu refines and rescores at test time (HeatmapRayRefiner, window 2, score
+    weight 0.2); the baselines without a proposal heatmap switch it off; `--cfg-options`
+    changes or drops it."""
     from mmdet3d.registry import MODELS
     from mmengine.config import DictAction
     import argparse
@@ -398,18 +399,20 @@ def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
         head = cfg.model.pts_bbox_head
         refine = (head.get('test_cfg') or {}).get('ray_refine')
         if osp.basename(path).startswith('srcf-uav-cpu'):
-            assert refine == dict(window=2, score_thr=0.05), path
+            assert refine == dict(window=2, score_thr=0.05, score_weight=0.2), path
         else:
             assert refine is None, path
     parser = argparse.ArgumentParser()
     parser.add_argument('--cfg-options', nargs='+', action=DictAction)
-    for opt, want in (('model.pts_bbox_head.test_cfg.ray_refine.window=3', 3),
+    for opt, want in (('model.pts_bbox_head.test_cfg.ray_refine.window=3', (3, 0.2)),
+                      ('model.pts_bbox_head.test_cfg.ray_refine.score_weight=0', (2, 0.0)),
                       ('model.pts_bbox_head.test_cfg.ray_refine=None', None)):
         cfg = Config.fromfile(cpu)
         cfg.merge_from_dict(parser.parse_args(['--cfg-options', opt]).cfg_options)
         cfg.model.pop('data_preprocessor', None)
         refiner = MODELS.build(cfg.model).pts_bbox_head.ray_refiner
-        assert (None if refiner is None else refiner.window) == want, opt
+        got = None if refiner is None else (refiner.window, refiner.score_weight)
+        assert got == want, opt
 
 
 @pytest.mark.parametrize('name,epochs,val_begin', [

@@ -26,3 +26,19 @@ def test_main_tiny(load_tool, capsys, bf16):
         assert res[key] > 0, key
     assert res['stream_over_full'] == pytest.approx(res['stream_ms'] / res['full_ms'])
     assert 'ratio streaming / full' in out and 'image encoder calls: 5' in out
+
+
+def test_profile_head_prints_the_head_operators(load_tool, capsys):
+    tool = load_tool('benchmark_stream')
+    tool.main(['--threads', '1', '--iters', '1', '--warmup', '0', '--img-size', '64', '160',
+               '--src-size', '72', '128', '--e2e-frames', '2', '--radar-points', '4',
+               '--profile-head', '2', '--profile-rows', '1000', '--cfg-options',
+               'model.pts_bbox_head.test_cfg.circle_nms_radius=None',
+               'model.pts_bbox_head.decoder.num_layers=1'])
+    out = capsys.readouterr().out
+    table = out.split('head part of 2 key frames')[1]
+    assert 'aten::' in table and 'Self CPU' in table
+    # the encoder is not in the head part: no convolution of the 3-channel input (every
+    # row; the image itself is there, viewed for the metas)
+    rows = [r for r in table.splitlines() if '[1, 3, 64, 160]' in r]
+    assert rows and not [r for r in rows if 'convolution' in r]

@@ -20,6 +20,10 @@ heatmap peak plus the regressed sub-cell offset. So, per detection:
    yaw, velocity and score are kept. A detection behind the camera, outside the image by
    more than ``r`` cells, without a peak above ``score_thr``, or whose move would exceed
    ``max_shift`` metres (a peak that is not its object) stays where it is.
+4. optionally (``score_weight = w > 0``) the score takes the image's word too:
+   ``score' = score^(1 - w) * peak^w`` with ``peak`` the window's heatmap maximum of step 2
+   (0 behind the camera or outside the image): the radar queries' ranking errs by which
+   radar point is the drone, the heatmap says whether the image shows one there.
 
 Symbols: M detections of a sample, H x W heatmap cells, K classes.
 """
@@ -42,15 +46,27 @@ class HeatmapRayRefiner:
         window (int): r, the search radius in heatmap cells (>= 0).
         score_thr (float): the least heatmap value (sigmoid) a peak needs.
         max_shift (float | None): m; a longer move is not made (None: no limit).
+        score_weight (float): w in [0, 1] of step 4 (0: scores kept).
     """
 
     def __init__(self, window: int = 2, score_thr: float = 0.05,
-                 max_shift: Optional[float] = None) -> None:
+                 max_shift: Optional[float] = None, score_weight: float = 0.0) -> None:
         if int(window) != window or window < 0:
             raise ValueError(f'HeatmapRayRefiner: window must be an int >= 0, got {window}')
         self.window = int(window)
         self.score_thr = float(score_thr)
         self.max_shift = None if max_shift is None else float(max_shift)
+        if not 0.0 <= score_weight <= 1.0:
+            raise ValueError(f'HeatmapRayRefiner: score_weight must lie in [0, 1], got '
+                             f'{score_weight}')
+        self.score_weight = float(score_weight)
+
+    def rescore(self, scores: Tensor, peak: Tensor) -> Tensor:
+        """Step 4: ``scores^(1 - w) * peak^w`` (M,), ``scores`` itself when w = 0."""
+        w = self.score_weight
+        if w == 0.0:
+            return scores
+        return scores.pow(1.0 - w) * peak.to(scores.dtype).clamp(min=0.0).pow(w)
 
     def __call__(self, centres: Tensor, heatmap: Tensor, offset: Tensor, lidar2img: Tensor,
                  input_hw: Sequence[int]) -> Tuple[Tensor, Tensor]:
@@ -64,12 +80,13 @@ class HeatmapRayRefiner:
             input_hw (Sequence[int]): the network input's (h, w) in pixels.
 
         Returns:
-            tuple: refined centres (M, 3) (the input's dtype) and moved (M,) bool.
+            tuple: refined centres (M, 3) (the input's dtype), moved (M,) bool and peak
+            (M,), the heatmap maximum in each window (0 behind the camera or outside).
         """
         M = centres.shape[0]
         moved = torch.zeros(M, dtype=torch.bool, device=centres.device)
         if M == 0:
-            return centres, moved
+            return centres, moved, heatmap.new_zeros(0)
         hm = heatmap.amax(0)                                          # (H, W)
         H, W = hm.shape
         sx, sy = input_hw[1] / W, input_hw[0] / H
@@ -89,9 +106,10 @@ class HeatmapRayRefiner:
         best, k = vals.max(dim=1)
         py = wy.reshape(M, -1).gather(1, k[:, None])[:, 0]
         px = wx.reshape(M, -1).gather(1, k[:, None])[:, 0]
+        peak = torch.where(depth[0] > 0, best.clamp(min=0.0), best.new_zeros(()))
         moved = (depth[0] > 0) & (best >= self.score_thr)
         if not bool(moved.any()):
-            return centres, moved
+            return centres, moved, peak
         pyc, pxc = py.clamp(0, H - 1), px.clamp(0, W - 1)
         # CenterNet's offsets lie in [0, 1) of a cell (trained at GT centres only; clamped,
         # so that an untrained cell's regression cannot throw the bearing out of the cell)
@@ -105,4 +123,4 @@ class HeatmapRayRefiner:
         if self.max_shift is not None:
             moved = moved & ((snapped - c64).norm(dim=-1) <= self.max_shift)
         out = torch.where(moved[:, None], snapped, c64)
-        return out.to(centres.dtype), moved
+        return out.to(centres.dtype), moved, peak

@@ -10,7 +10,8 @@ configured, ``RadarObjectness``'s (``loss_radar_obj``); with ``denoising``
 queries, hidden from them, each trained on its own GT with the same focal + L1
 losses on every layer (``dn{i}.loss_cls`` / ``dn{i}.loss_bbox``).
 predict: the last layer through ``NMSFreeBBoxCoder``; with ``test_cfg.ray_refine`` the
-boxes then take their bearing from the proposal heatmap (``HeatmapRayRefiner``).
+boxes then take their bearing from the proposal heatmap (``HeatmapRayRefiner``) and, with
+its ``score_weight`` > 0, their scores mix in the heatmap's peak there.
 
 Regression space of the L1 loss and the matching cost: the query space of
 ``box_coding`` (``docs/model_design.md``) with, by default (``metric_centre=True``), the
@@ -66,7 +67,8 @@ class SRCFUAVHead(BaseModule):
             the price of duplicates that the coder's ``circle_nms_radius`` removes.
         test_cfg (dict): ``max_num``, ``score_threshold``, ``post_center_range``,
             ``circle_nms_radius`` (the coder's); ``ray_refine`` (``HeatmapRayRefiner``
-            config, needs the query initialisation's proposal head; None = off).
+            config: ``window``, ``score_thr``, ``max_shift``, ``score_weight``; needs the
+            query initialisation's proposal head; None = off).
         denoising (dict or None): ``QueryDenoising`` config (``num_groups``,
             ``centre_noise``, ``size_noise``; ``type`` / ``num_classes`` / ``pc_range`` /
             ``embed_dims`` filled from the head and ``query_init``); None = off.
@@ -349,17 +351,18 @@ class SRCFUAVHead(BaseModule):
             raise FloatingPointError(f'non-finite loss {values} in the batch of samples '
                                      f'{samples}')
 
-    def _refine(self, bboxes, heatmap: Tensor, offset: Tensor, meta: dict):
-        """``bboxes`` moved by ``HeatmapRayRefiner`` (gravity centres, key image)."""
+    def _refine(self, bboxes, scores: Tensor, heatmap: Tensor, offset: Tensor, meta: dict):
+        """``bboxes`` moved and ``scores`` rescored by ``HeatmapRayRefiner`` (gravity
+        centres, key image)."""
         if len(bboxes) == 0:
-            return bboxes
+            return bboxes, scores
         old = bboxes.gravity_center
         l2i = key_lidar2img(meta, heatmap.device)
-        new, _ = self.ray_refiner(old, heatmap.float(), offset.float(), l2i,
-                                  input_shape_of(meta))
+        new, _, peak = self.ray_refiner(old, heatmap.float(), offset.float(), l2i,
+                                        input_shape_of(meta))
         t = bboxes.tensor.clone()
         t[:, :3] = t[:, :3] + (new - old).to(t.dtype)
-        return type(bboxes)(t, box_dim=bboxes.box_dim)
+        return type(bboxes)(t, box_dim=bboxes.box_dim), self.ray_refiner.rescore(scores, peak)
 
     @staticmethod
     def _gt_centres(gt: InstanceData, device) -> Tensor:
@@ -400,14 +403,14 @@ class SRCFUAVHead(BaseModule):
         for b, (dec, meta) in enumerate(zip(decoded, metas)):
             res = InstanceData()
             box_type = meta.get('box_type_3d')
-            bboxes = dec['bboxes']
+            bboxes, scores = dec['bboxes'], dec['scores']
             if proposal is not None:
-                bboxes = self._refine(bboxes, proposal['heatmap'][b], proposal['offset'][b],
-                                      meta)
+                bboxes, scores = self._refine(bboxes, scores, proposal['heatmap'][b],
+                                              proposal['offset'][b], meta)
             if box_type is not None and not isinstance(bboxes, box_type):
                 bboxes = box_type(bboxes.tensor, box_dim=bboxes.box_dim)
             res.bboxes_3d = bboxes
-            res.scores_3d = dec['scores']
+            res.scores_3d = scores
             res.labels_3d = dec['labels']
             results.append(res)
         return results
