@@ -4,7 +4,7 @@ table as mean ± std over the seeds (one JSON and one markdown file).
     python tools/run_tables.py --data-root DIR --work-dir DIR --configs CFG [CFG ...] \
         --seeds 0 1 2 [--names NAME ...] [--split test] [--cfg-options k=v ...] \
         [--claims "A>B" ...] [--json OUT.json] [--markdown OUT.md] [--mim MIM] \
-        [--dry-run] [--skip-existing]
+        [--dry-run] [--skip-existing] [--report-only]
 
 Each (config, seed) runs ``mim train mmdet3d CFG --launcher none --work-dir
 W/<name>/seed<k>/train --cfg-options randomness.seed=<k> <data roots> <extra>`` and then
@@ -13,7 +13,9 @@ W/<name>/seed<k>/train --cfg-options randomness.seed=<k> <data roots> <extra>`` 
 in ``W/<name>/seed<k>``, and the runner's record (seed, training wall time) to
 ``run.json`` there. ``<name>`` is the config's file name without ``.py`` unless
 ``--names`` gives one per config. ``--skip-existing`` reuses a run whose test folder
-already holds a ``uav_metric.json``; ``--dry-run`` only prints the commands.
+already holds a ``uav_metric.json``; ``--dry-run`` only prints the commands;
+``--report-only`` trains nothing: the tables from the runs already there (a queue stopped
+part-way), each missing (config, seed) listed on stdout and in the JSON's ``missing``.
 
 Rows aggregate per config: mean and sample standard deviation (ddof=1; none for one seed)
 of mAP, NDS and the five error metrics, the per-seed values and the training minutes.
@@ -336,6 +338,8 @@ def parse_args(argv):
     p.add_argument('--mim', default=default_mim(), help='mim executable (default: beside '
                    'the running Python)')
     p.add_argument('--dry-run', action='store_true', help='print the commands only')
+    p.add_argument('--report-only', action='store_true',
+                   help='train nothing: tables from the runs already there, missing ones listed')
     p.add_argument('--skip-existing', action='store_true',
                    help='reuse runs whose test folder has a uav_metric.json')
     args = p.parse_args(argv)
@@ -364,15 +368,19 @@ def main(argv=None):
     args = parse_args(argv)
     command = command_line(argv)
     claims_wanted = [parse_claim(c) for c in args.claims]
-    runs, commands = [], []
+    runs, commands, missing = [], [], []
     for name, config in zip(args.names, args.configs):
         for seed in args.seeds:
             folder = run_dir(args.work_dir, name, seed)
-            report = existing_report(folder) if args.skip_existing else None
+            report = (existing_report(folder) if args.skip_existing or args.report_only
+                      else None)
             if report is not None:
                 print(f'reuse {name} seed {seed}: {report}')
                 runs.append(run_entry(name, config, seed,
                                       read_record(folder).get('train_s'), report))
+            elif args.report_only:
+                print(f'missing {name} seed {seed}: no {REPORT_NAME} under {folder}/test')
+                missing.append(dict(name=name, config=config, seed=seed))
             elif args.dry_run:
                 commands += dry_run_commands(args, name, config, seed, args.cfg_options)
             else:
@@ -388,6 +396,8 @@ def main(argv=None):
     print(markdown)
     result = dict(command=command, split=args.split, seeds=args.seeds, runs=runs, rows=rows,
                   claims=claims)
+    if args.report_only:
+        result['missing'] = missing
     write_outputs(args, result, markdown)
     return result
 

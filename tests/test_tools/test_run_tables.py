@@ -150,6 +150,30 @@ def test_skip_existing_aggregates_without_training(tmp_path, load_tool, monkeypa
     assert 'SRCF-UAV-cpu > SparseBEV-cpu on mAP: holds' in text
 
 
+def test_report_only_tables_from_what_is_there_and_lists_the_rest(tmp_path, load_tool,
+                                                                  monkeypatch, capsys):
+    tool = load_tool('run_tables')
+    monkeypatch.setattr(tool.subprocess, 'run', _no_subprocess)
+    work = tmp_path / 'w'
+    for seed, m_ap in ((0, 0.40), (1, 0.50), (2, 0.45)):
+        _report(work / 'srcf' / f'seed{seed}' / 'test' / '20260101_000000' / 'uav_metric.json',
+                'SRCF-UAV-cpu', m_ap, m_ap / 2)
+    _report(work / 'base' / 'seed1' / 'test' / '20260101_000000' / 'uav_metric.json',
+            'SparseBEV-cpu', 0.1, 0.05)
+    (work / 'base' / 'seed0' / 'train').mkdir(parents=True)       # trained, never tested
+    result = tool.main(['--data-root', 'd', '--work-dir', str(work), '--configs', 'a.py',
+                        'b.py', '--names', 'srcf', 'base', '--seeds', '0', '1', '2',
+                        '--report-only'])
+    srcf, base = result['rows']
+    assert srcf['num_seeds'] == 3 and srcf['mAP']['mean'] == pytest.approx(0.45)
+    assert base['seeds'] == [1] and base['mAP']['std'] is None
+    assert result['missing'] == [dict(name='base', config='b.py', seed=0),
+                                 dict(name='base', config='b.py', seed=2)]
+    out = capsys.readouterr().out
+    assert 'missing base seed 0: no uav_metric.json' in out and 'missing base seed 2' in out
+    assert json.loads((work / 'run_tables.json').read_text())['missing'][1]['seed'] == 2
+
+
 def test_failed_call_names_config_seed_and_log(tmp_path, load_tool, monkeypatch):
     tool = load_tool('run_tables')
 

@@ -69,7 +69,7 @@ class HeatmapRayRefiner:
         return scores.pow(1.0 - w) * peak.to(scores.dtype).clamp(min=0.0).pow(w)
 
     def __call__(self, centres: Tensor, heatmap: Tensor, offset: Tensor, lidar2img: Tensor,
-                 input_hw: Sequence[int]) -> Tuple[Tensor, Tensor]:
+                 input_hw: Sequence[int]) -> Tuple[Tensor, Tensor, Tensor]:
         """One sample.
 
         Args:
