@@ -9,7 +9,10 @@
 # of training wall time with both validations, partly shared and paused): val 53.23 % mAP
 # after epoch 4, 47.28 % after 5; test 49.74 % mAP, ATE 0.478 m, AHE 0.186 m: below the
 # 3-epoch run's mAP (one seed each, fp32 there), the long target still not reached
-# (projects/SRCF_UAV/README.md, "Four times the training recordings").
+# (projects/SRCF_UAV/README.md, "Four times the training recordings"). Those figures are
+# without the heatmap score fusion; with it (w = 0.2, the 1-epoch config's) val 60.76 %,
+# test 54.87 %, ATE 0.463 m, AHE 0.168 m, so this config keeps it (the 3-epoch base drops
+# it: no gain on its val).
 _base_ = ['./srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py']
 
 max_epochs = 5
@@ -19,3 +22,5 @@ param_scheduler = [dict(s, T_max=max_epochs, end=max_epochs)
                    if s['type'] == 'CosineAnnealingLR' else s
                    for s in _base_.param_scheduler]
 train_cfg = dict(max_epochs=max_epochs, val_begin=val_begin, val_interval=1)
+# the score fusion back on (val: 47.28 -> 60.76 % with it)
+model = dict(pts_bbox_head=dict(test_cfg=dict(ray_refine=dict(score_weight=0.2))))
