@@ -182,10 +182,12 @@ def test_main_job_simulate_settings_reach_every_condition_in_every_split():
                                          radar=sim['radar_latency_s'])
 
 
-def test_x4_simulator_config_adds_training_recordings_only():
-    """uav_sim_small_x4.py (the long CPU schedule's data): four times the training
-    recordings, the first 16 being uav_sim_small's (same seed, same index), every condition
-    four times; val and test exactly uav_sim_small's."""
+@pytest.mark.parametrize('name,factor', [('uav_sim_small_x4.py', 4),
+                                         ('uav_sim_small_x8.py', 8)])
+def test_xn_simulator_config_adds_training_recordings_only(name, factor):
+    """uav_sim_small_x4 / _x8.py (the long CPU schedules' data): four / eight times the
+    training recordings, the first 16 being uav_sim_small's (same seed, same index), every
+    condition four / eight times; val and test exactly uav_sim_small's."""
     import collections
     from pathlib import Path
 
@@ -194,18 +196,18 @@ def test_x4_simulator_config_adds_training_recordings_only():
     from srcf_uav_converters import simulate
     root = Path(__file__).resolve().parents[2]
     small = Config.fromfile(str(root / 'configs/simulator/uav_sim_small.py')).to_dict()
-    x4 = Config.fromfile(str(root / 'configs/simulator/uav_sim_small_x4.py')).to_dict()
-    assert x4['split_sizes']['train'] == dict(
-        small['split_sizes']['train'], num_recordings=4 * small['split_sizes']['train'][
+    xn = Config.fromfile(str(root / 'configs/simulator' / name)).to_dict()
+    assert xn['split_sizes']['train'] == dict(
+        small['split_sizes']['train'], num_recordings=factor * small['split_sizes']['train'][
             'num_recordings'])
     for split in ('val', 'test'):
-        assert x4['split_sizes'][split] == small['split_sizes'][split]
-    assert {k: v for k, v in x4.items() if k != 'split_sizes'} == \
+        assert xn['split_sizes'][split] == small['split_sizes'][split]
+    assert {k: v for k, v in xn.items() if k != 'split_sizes'} == \
         {k: v for k, v in small.items() if k != 'split_sizes'}
-    cfg = dict(x4, **x4['split_sizes']['train'])
+    cfg = dict(xn, **xn['split_sizes']['train'])
     combos = collections.Counter(
         (c['scene'], c['lighting'], c['drone'])
         for c in (simulate.combination(cfg, i) for i in range(cfg['num_recordings'])))
     assert len(combos) == len(small['scene_list']) * len(small['lighting_list']) * len(
         small['drone_list'])
-    assert set(combos.values()) == {4}          # each (scene, lighting, drone) 4 times
+    assert set(combos.values()) == {factor}     # each (scene, lighting, drone) factor times
