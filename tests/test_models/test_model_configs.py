@@ -12,7 +12,7 @@ CONFIGS = sorted(glob.glob(osp.join(ROOT, 'configs', 'srcf_uav', '*.py'))
                  + glob.glob(osp.join(ROOT, 'configs', 'baselines', '*.py'))
                  + glob.glob(osp.join(ROOT, 'configs', 'ablations', '*.py')))
 LONG_X4_3E = 'srcf-uav-cpu_r18_4f_192x512_3e_uav-x4.py'   # refines, does not rescore
-LONG_X8_3E = 'srcf-uav-cpu_r18_4f_192x512_3e_uav-x8.py'   # the same, on 8x the recordings
+LONG_X8_3E = 'srcf-uav-cpu_r18_4f_192x512_3e_uav-x8.py'   # on 8x the recordings, rescores
 
 
 def _layer(cfg):
@@ -390,7 +390,7 @@ def test_backbone_checkpoint_is_loaded(tmp_path):
 
 def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
     """SRCF-UAV-cpu refines and rescores at test time (HeatmapRayRefiner, window 2, score
-    weight 0.2; the 3-epoch x4 / x8 schedules refine without rescoring, 0); the baselines without
+    weight 0.2; the 3-epoch x4 schedule refines without rescoring, 0); the baselines without
     a proposal heatmap switch it off; `--cfg-options` changes or drops it."""
     from mmdet3d.registry import MODELS
     from mmengine.config import DictAction
@@ -401,7 +401,7 @@ def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
         head = cfg.model.pts_bbox_head
         refine = (head.get('test_cfg') or {}).get('ray_refine')
         if osp.basename(path).startswith('srcf-uav-cpu'):
-            weight = 0.0 if osp.basename(path) in (LONG_X4_3E, LONG_X8_3E) else 0.2
+            weight = 0.0 if osp.basename(path) == LONG_X4_3E else 0.2
             assert refine == dict(window=2, score_thr=0.05, score_weight=weight), path
         else:
             assert refine is None, path
@@ -420,13 +420,13 @@ def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
 
 @pytest.mark.parametrize('name,epochs,val_begin,score_weight', [
     (LONG_X4_3E, 3, 2, 0.0),
-    (LONG_X8_3E, 3, 2, 0.0),
+    (LONG_X8_3E, 3, 2, 0.2),
     ('srcf-uav-cpu_r18_4f_192x512_5e_uav-x4.py', 5, 4, 0.2)])
 def test_long_x4_schedules_are_the_cpu_model_for_more_epochs(name, epochs, val_begin,
                                                              score_weight):
-    """srcf-uav-cpu_*_{3,5}e_uav-x4 / -x8: the 1-epoch CPU config's model (the 3-epoch ones
-    without the score fusion), optimiser and test-time refinement, the cosine decay over
-    all epochs, validations from val_begin on."""
+    """srcf-uav-cpu_*_{3,5}e_uav-x4 / -x8: the 1-epoch CPU config's model (the 3-epoch x4
+    one without the score fusion), optimiser and test-time refinement, the cosine decay
+    over all epochs, validations from val_begin on."""
     base = Config.fromfile(osp.join(ROOT, 'configs', 'srcf_uav',
                                     'srcf-uav-cpu_r18_4f_192x512_1e_uav.py'))
     cfg = Config.fromfile(osp.join(ROOT, 'configs', 'srcf_uav', name))
