@@ -422,8 +422,8 @@ def test_ray_refine_on_the_cpu_configs_and_settable_from_cfg_options():
     (LONG_X4_3E, 3, 2, 0.0),
     (LONG_X8_3E, 3, 2, 0.2),
     ('srcf-uav-cpu_r18_4f_192x512_5e_uav-x4.py', 5, 4, 0.2)])
-def test_long_x4_schedules_are_the_cpu_model_for_more_epochs(name, epochs, val_begin,
-                                                             score_weight):
+def test_long_schedules_are_the_cpu_model_for_more_epochs(name, epochs, val_begin,
+                                                          score_weight):
     """srcf-uav-cpu_*_{3,5}e_uav-x4 / -x8: the 1-epoch CPU config's model (the 3-epoch x4
     one without the score fusion), optimiser and test-time refinement, the cosine decay
     over all epochs, validations from val_begin on."""
